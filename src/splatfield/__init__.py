@@ -1,0 +1,29 @@
+"""splatfield: 3D Gaussian Splatting scenes as tensors: formats, rendering, metrics, and embeddings."""
+
+from __future__ import annotations
+
+from . import sh
+from .camera import Camera, load_cameras, orbit_cameras, save_cameras
+from .errors import CameraFormatError, SplatfieldError, SplatFormatError, SplatValidationError
+from .io import load, save
+from .splats import Splats
+
+__version__ = "0.1.0"
+
+
+def __getattr__(name: str):  # heavy submodules load on first use
+    import importlib
+
+    if name in ("render", "RenderOutput"):
+        mod = importlib.import_module(".render", __name__)
+        return getattr(mod, name)
+    if name in ("metrics", "example"):
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module 'splatfield' has no attribute {name!r}")
+
+
+__all__ = [
+    "Camera", "CameraFormatError", "RenderOutput", "Splats", "SplatFormatError", "SplatValidationError",
+    "SplatfieldError", "load", "load_cameras", "orbit_cameras", "render", "save", "save_cameras", "sh",
+    "__version__",
+]

@@ -1,0 +1,242 @@
+"""Pinhole cameras (OpenCV convention: x right, y down, z forward) and automatic framing."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from ._atomic import atomic_write
+from .errors import CameraFormatError
+
+
+@dataclass
+class Camera:
+    """A pinhole camera.
+
+    Attributes:
+        fx, fy, cx, cy: intrinsics in pixels (principal point measured from the top-left pixel corner).
+        width, height: image size in pixels.
+        world_to_camera: (4, 4) float64 rigid transform, x_cam = R x_world + t (OpenCV axes).
+        name: optional label (image file name for cameras read from a dataset).
+    """
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+    world_to_camera: np.ndarray = field(default_factory=lambda: np.eye(4))
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        self.world_to_camera = np.asarray(self.world_to_camera, dtype=np.float64)
+        if self.world_to_camera.shape != (4, 4):
+            raise CameraFormatError(f"world_to_camera must be 4x4, got shape {self.world_to_camera.shape}")
+        if not np.isfinite(self.world_to_camera).all():
+            raise CameraFormatError("world_to_camera has non-finite entries")
+        self.width, self.height = int(self.width), int(self.height)
+        if self.width <= 0 or self.height <= 0:
+            raise CameraFormatError(f"image size must be positive, got {self.width}x{self.height}")
+        if not (self.fx > 0 and self.fy > 0):
+            raise CameraFormatError(f"focal lengths must be positive, got fx={self.fx}, fy={self.fy}")
+        self.fx, self.fy, self.cx, self.cy = map(float, (self.fx, self.fy, self.cx, self.cy))
+
+    # ------------------------------------------------------------------ derived quantities
+    @property
+    def rotation(self) -> np.ndarray:
+        """(3, 3) world-to-camera rotation R."""
+        return self.world_to_camera[:3, :3]
+
+    @property
+    def translation(self) -> np.ndarray:
+        """(3,) world-to-camera translation t."""
+        return self.world_to_camera[:3, 3]
+
+    @property
+    def center(self) -> np.ndarray:
+        """(3,) camera centre in world coordinates, -R^T t."""
+        return -self.rotation.T @ self.translation
+
+    @property
+    def camera_to_world(self) -> np.ndarray:
+        return np.linalg.inv(self.world_to_camera)
+
+    @property
+    def intrinsics(self) -> np.ndarray:
+        """(3, 3) matrix K."""
+        return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1]], dtype=np.float64)
+
+    @property
+    def fov_x(self) -> float:
+        return 2 * math.atan(self.width / (2 * self.fx))
+
+    @property
+    def fov_y(self) -> float:
+        return 2 * math.atan(self.height / (2 * self.fy))
+
+    def viewmat(self, device: str | torch.device = "cpu", dtype: torch.dtype = torch.float32) -> torch.Tensor:
+        """(4, 4) world-to-camera matrix as a tensor."""
+        return torch.as_tensor(self.world_to_camera, dtype=dtype, device=device)
+
+    def K(self, device: str | torch.device = "cpu", dtype: torch.dtype = torch.float32) -> torch.Tensor:
+        """(3, 3) intrinsics as a tensor."""
+        return torch.as_tensor(self.intrinsics, dtype=dtype, device=device)
+
+    def resized(self, width: int, height: int) -> Camera:
+        """The same view at another resolution (intrinsics scaled)."""
+        sx, sy = width / self.width, height / self.height
+        return Camera(self.fx * sx, self.fy * sy, self.cx * sx, self.cy * sy, width, height,
+                      self.world_to_camera.copy(), self.name)
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def look_at(
+        cls,
+        eye: Sequence[float],
+        target: Sequence[float],
+        up: Sequence[float] = (0.0, -1.0, 0.0),
+        width: int = 640,
+        height: int = 480,
+        fov_y_degrees: float = 50.0,
+        name: str = "",
+    ) -> Camera:
+        """A camera at ``eye`` looking at ``target``; ``up`` is the world direction shown at the top.
+
+        The default up is -y, the convention of graphdeco-inria PLY scenes (COLMAP frame, y down).
+        """
+        eye, target, up = (np.asarray(v, dtype=np.float64) for v in (eye, target, up))
+        forward = target - eye
+        if np.linalg.norm(forward) == 0:
+            raise ValueError("look_at: eye and target coincide")
+        forward /= np.linalg.norm(forward)
+        right = np.cross(forward, up)  # camera x; image y (down) is then -up projected
+        if np.linalg.norm(right) < 1e-9:
+            raise ValueError("look_at: view direction is parallel to up")
+        right /= np.linalg.norm(right)
+        down = np.cross(forward, right)
+        rot = np.stack([right, down, forward])  # rows: camera axes in world coords
+        w2c = np.eye(4)
+        w2c[:3, :3] = rot
+        w2c[:3, 3] = -rot @ eye
+        fy = 0.5 * height / math.tan(math.radians(fov_y_degrees) / 2)
+        return cls(fy, fy, width / 2, height / 2, width, height, w2c, name)
+
+    # ------------------------------------------------------------------ serialisation
+    def to_dict(self) -> dict:
+        return {
+            "name": self.name, "width": self.width, "height": self.height,
+            "fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy,
+            "world_to_camera": self.world_to_camera.tolist(),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Camera:
+        try:
+            return cls(d["fx"], d["fy"], d["cx"], d["cy"], d["width"], d["height"],
+                       np.asarray(d["world_to_camera"], dtype=np.float64), d.get("name", ""))
+        except KeyError as e:
+            raise CameraFormatError(f"camera entry lacks the field {e.args[0]!r}") from None
+        except (TypeError, ValueError) as e:
+            raise CameraFormatError(f"bad camera entry: {e}") from None
+
+
+CAMERA_JSON_FORMAT = "splatfield-cameras"
+
+
+def save_cameras(cameras: Sequence[Camera], path: str | os.PathLike) -> None:
+    """Write cameras to splatfield's JSON camera file (atomically)."""
+    doc = {"format": CAMERA_JSON_FORMAT, "version": 1, "convention": "opencv",
+           "cameras": [c.to_dict() for c in cameras]}
+    with atomic_write(path, "w", encoding="utf-8") as f:
+        json.dump(doc, f, indent=1)
+
+
+def load_cameras(path: str | os.PathLike) -> list[Camera]:
+    """Read splatfield's JSON camera file, a NeRF ``transforms.json`` or a COLMAP model folder/file."""
+    path = os.fspath(path)
+    if os.path.isdir(path) or path.endswith((".bin", ".txt")):
+        from .io.colmap import read_colmap_cameras
+
+        return read_colmap_cameras(path)
+    try:
+        with open(path, encoding="utf-8") as f:
+            doc = json.load(f)
+    except FileNotFoundError:
+        raise
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise CameraFormatError(f"{path}: not a JSON camera file ({e})") from None
+    if isinstance(doc, dict) and "frames" in doc:
+        from .io.nerf import read_transforms_json
+
+        return read_transforms_json(path)
+    if not isinstance(doc, dict) or not isinstance(doc.get("cameras"), list):
+        raise CameraFormatError(f"{path}: expected an object with a 'cameras' list (splatfield camera JSON)")
+    cams = [Camera.from_dict(c) for c in doc["cameras"]]
+    if not cams:
+        raise CameraFormatError(f"{path}: the camera list is empty")
+    return cams
+
+
+# ---------------------------------------------------------------------- automatic framing
+def robust_bounds(means: torch.Tensor | np.ndarray, quantile: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) per-axis quantile bounds of splat centres, ignoring far-away floaters."""
+    pts = means.detach().cpu().numpy() if isinstance(means, torch.Tensor) else np.asarray(means)
+    if len(pts) == 0:
+        raise ValueError("cannot frame an empty scene")
+    pts = pts.astype(np.float64)
+    if len(pts) > 200_000:  # quantiles of a strided subsample are as robust and far cheaper
+        pts = pts[:: len(pts) // 200_000]
+    return np.quantile(pts, quantile, axis=0), np.quantile(pts, 1 - quantile, axis=0)
+
+
+def orbit_cameras(
+    splats: object,
+    n: int,
+    width: int = 640,
+    height: int = 480,
+    fov_y_degrees: float = 50.0,
+    elevation_degrees: float = 20.0,
+    up: Sequence[float] = (0.0, -1.0, 0.0),
+    distance_factor: float = 1.0,
+) -> list[Camera]:
+    """``n`` cameras on a circle around the scene, each looking at its robust centre.
+
+    The scene's extent is taken from 2%-98% quantiles of the splat centres so that floaters far
+    from the content do not shrink it to a dot; the distance is chosen so the bounding sphere of
+    that box fills the narrower field of view. Works for scenes of any scale.
+
+    Args:
+        splats: a :class:`~splatfield.Splats` (or an (N, 3) array of centres).
+        n: number of views (>= 1), evenly spaced in azimuth.
+    """
+    if n < 1:
+        raise ValueError(f"need at least one view, got {n}")
+    means = splats.means if hasattr(splats, "means") else splats
+    lo, hi = robust_bounds(means)
+    center = (lo + hi) / 2
+    radius = max(float(np.linalg.norm(hi - lo)) / 2, 1e-6)
+    up_v = np.asarray(up, dtype=np.float64)
+    up_v /= np.linalg.norm(up_v)
+    # two unit vectors spanning the horizontal plane
+    helper = np.array([1.0, 0, 0]) if abs(up_v[0]) < 0.9 else np.array([0, 0, 1.0])
+    e1 = np.cross(up_v, helper)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(up_v, e1)
+    fy = 0.5 * height / math.tan(math.radians(fov_y_degrees) / 2)
+    fov_min = 2 * math.atan(min(width, height) / (2 * fy))
+    dist = distance_factor * radius / math.sin(fov_min / 2) * 0.85
+    el = math.radians(elevation_degrees)
+    cams = []
+    for i in range(n):
+        az = 2 * math.pi * i / n
+        direction = math.cos(el) * (math.cos(az) * e1 + math.sin(az) * e2) + math.sin(el) * up_v
+        eye = center + dist * direction
+        cams.append(Camera.look_at(eye, center, up_v, width, height, fov_y_degrees, name=f"orbit_{i:03d}"))
+    return cams

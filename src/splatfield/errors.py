@@ -1,0 +1,19 @@
+"""Typed errors raised by splatfield. The CLI prints their message without a traceback."""
+
+from __future__ import annotations
+
+
+class SplatfieldError(Exception):
+    """Base class of every error splatfield raises on purpose."""
+
+
+class SplatFormatError(SplatfieldError, ValueError):
+    """A file is not a valid splat file of the format it claims to be (bad magic, truncated, ...)."""
+
+
+class SplatValidationError(SplatfieldError, ValueError):
+    """A `Splats` object has inconsistent shapes or non-finite values."""
+
+
+class CameraFormatError(SplatfieldError, ValueError):
+    """A camera file (COLMAP, transforms.json, splatfield JSON) cannot be read."""

@@ -1,0 +1,123 @@
+"""Real spherical harmonics up to degree 3, with the constants and sign conventions of
+graphdeco-inria's rasterizer (`utils/sh_utils.py`, `forward.cu: computeColorFromSH`).
+
+Coefficients are stored per splat as ``sh`` of shape (N, K, 3) with K = (d+1)^2: index 0 is the DC
+term, then band 1 (3 terms), band 2 (5), band 3 (7). The colour seen from direction ``dir`` is
+``clamp(sum_k sh[k] * Y_k(dir) + 0.5, min=0)``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import Tensor
+
+C0 = 0.28209479177387814
+C1 = 0.4886025119029199
+C2 = (
+    1.0925484305920792,
+    -1.0925484305920792,
+    0.31539156525252005,
+    -1.0925484305920792,
+    0.5462742152960396,
+)
+C3 = (
+    -0.5900435899266435,
+    2.890611442640554,
+    -0.4570457994644658,
+    0.3731763325901154,
+    -0.4570457994644658,
+    1.445305721320277,
+    -0.5900435899266435,
+)
+
+MAX_SH_DEGREE = 3
+
+
+def num_sh_coeffs(degree: int) -> int:
+    """Number of coefficients per colour channel for SH degree ``degree`` (0..3)."""
+    if not 0 <= degree <= MAX_SH_DEGREE:
+        raise ValueError(f"SH degree must be in 0..{MAX_SH_DEGREE}, got {degree}")
+    return (degree + 1) ** 2
+
+
+def sh_degree_from_coeffs(k: int) -> int:
+    """Inverse of :func:`num_sh_coeffs`; raises ``ValueError`` when ``k`` is not a square in 1..16."""
+    d = math.isqrt(k) - 1
+    if k <= 0 or (d + 1) ** 2 != k or d > MAX_SH_DEGREE:
+        raise ValueError(f"{k} coefficients per channel is not a valid SH size (1, 4, 9 or 16)")
+    return d
+
+
+def sh_basis(degree: int, dirs: Tensor) -> Tensor:
+    """Evaluate the real SH basis.
+
+    Args:
+        degree: 0..3.
+        dirs: (..., 3) unit directions.
+
+    Returns:
+        (..., (degree+1)^2) basis values Y_k(dir).
+    """
+    num_sh_coeffs(degree)
+    x, y, z = dirs.unbind(-1)
+    out = [torch.full_like(x, C0)]
+    if degree >= 1:
+        out += [-C1 * y, C1 * z, -C1 * x]
+    if degree >= 2:
+        xx, yy, zz = x * x, y * y, z * z
+        xy, yz, xz = x * y, y * z, x * z
+        out += [
+            C2[0] * xy,
+            C2[1] * yz,
+            C2[2] * (2.0 * zz - xx - yy),
+            C2[3] * xz,
+            C2[4] * (xx - yy),
+        ]
+    if degree >= 3:
+        out += [
+            C3[0] * y * (3.0 * xx - yy),
+            C3[1] * xy * z,
+            C3[2] * y * (4.0 * zz - xx - yy),
+            C3[3] * z * (2.0 * zz - 3.0 * xx - 3.0 * yy),
+            C3[4] * x * (4.0 * zz - xx - yy),
+            C3[5] * z * (xx - yy),
+            C3[6] * x * (xx - 3.0 * yy),
+        ]
+    return torch.stack(out, dim=-1)
+
+
+def eval_sh(sh: Tensor, dirs: Tensor, degree: int | None = None) -> Tensor:
+    """Raw SH value ``sum_k sh[..., k, :] * Y_k(dir)`` (no +0.5 offset, no clamp).
+
+    Args:
+        sh: (..., K, 3) coefficients.
+        dirs: (..., 3) unit directions, broadcastable against ``sh[..., 0, :]``.
+        degree: evaluate only up to this degree (default: all of ``sh``).
+
+    Returns:
+        (..., 3).
+    """
+    full = sh_degree_from_coeffs(sh.shape[-2])
+    degree = full if degree is None else degree
+    if degree > full:
+        raise ValueError(f"cannot evaluate degree {degree} from SH of degree {full}")
+    basis = sh_basis(degree, dirs)  # (..., k)
+    k = basis.shape[-1]
+    return (basis.unsqueeze(-1) * sh[..., :k, :]).sum(-2)
+
+
+def sh_to_color(sh: Tensor, dirs: Tensor, degree: int | None = None) -> Tensor:
+    """Colour a renderer shows: ``clamp(eval_sh + 0.5, min=0)``; shapes as :func:`eval_sh`."""
+    return (eval_sh(sh, dirs, degree) + 0.5).clamp_min(0.0)
+
+
+def rgb_to_sh(rgb: Tensor) -> Tensor:
+    """DC coefficient that shows colour ``rgb`` (any shape): ``(rgb - 0.5) / C0``."""
+    return (rgb - 0.5) / C0
+
+
+def sh_to_rgb(dc: Tensor) -> Tensor:
+    """Colour of a DC coefficient (any shape), without clamping: ``dc * C0 + 0.5``."""
+    return dc * C0 + 0.5

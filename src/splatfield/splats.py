@@ -1,0 +1,293 @@
+"""The one data structure of splatfield: a set of 3D Gaussians as torch tensors."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from .errors import SplatValidationError
+from .sh import num_sh_coeffs, sh_degree_from_coeffs
+
+FIELD_NAMES = ("means", "quats", "log_scales", "opacity_logits", "sh")
+
+
+def quat_to_rotmat(quats: Tensor) -> Tensor:
+    """Rotation matrices of (not necessarily unit) quaternions.
+
+    Args:
+        quats: (..., 4) as (w, x, y, z).
+
+    Returns:
+        (..., 3, 3); column j is the world direction of the Gaussian's local axis j.
+    """
+    w, x, y, z = torch.nn.functional.normalize(quats, dim=-1).unbind(-1)
+    return torch.stack(
+        [
+            1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
+        ],
+        dim=-1,
+    ).reshape(*quats.shape[:-1], 3, 3)
+
+
+def rotmat_to_quat(rotmats: Tensor) -> Tensor:
+    """Unit quaternions (w, x, y, z) with w >= 0 of rotation matrices (..., 3, 3) -> (..., 4).
+
+    Uses the numerically stable branch (largest of w, x, y, z) per matrix.
+    """
+    m = rotmats
+    m00, m11, m22 = m[..., 0, 0], m[..., 1, 1], m[..., 2, 2]
+    trace = torch.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22], -1)
+    best = trace.argmax(-1)
+    s = torch.sqrt(trace.gather(-1, best.unsqueeze(-1)).squeeze(-1).clamp_min(1e-12)) * 2  # 4 * |component|
+    cand = torch.stack(
+        [
+            torch.stack([s / 4, (m[..., 2, 1] - m[..., 1, 2]) / s, (m[..., 0, 2] - m[..., 2, 0]) / s,
+                         (m[..., 1, 0] - m[..., 0, 1]) / s], -1),
+            torch.stack([(m[..., 2, 1] - m[..., 1, 2]) / s, s / 4, (m[..., 0, 1] + m[..., 1, 0]) / s,
+                         (m[..., 0, 2] + m[..., 2, 0]) / s], -1),
+            torch.stack([(m[..., 0, 2] - m[..., 2, 0]) / s, (m[..., 0, 1] + m[..., 1, 0]) / s, s / 4,
+                         (m[..., 1, 2] + m[..., 2, 1]) / s], -1),
+            torch.stack([(m[..., 1, 0] - m[..., 0, 1]) / s, (m[..., 0, 2] + m[..., 2, 0]) / s,
+                         (m[..., 1, 2] + m[..., 2, 1]) / s, s / 4], -1),
+        ],
+        -2,
+    )
+    q = cand.gather(-2, best[..., None, None].expand(*best.shape, 1, 4)).squeeze(-2)
+    q = torch.where(q[..., :1] < 0, -q, q)
+    return torch.nn.functional.normalize(q, dim=-1)
+
+
+@dataclass
+class Splats:
+    """N 3D Gaussians.
+
+    Attributes:
+        means: (N, 3) centres.
+        quats: (N, 4) rotations as (w, x, y, z); need not be unit length.
+        log_scales: (N, 3) natural log of the standard deviations along the local axes.
+        opacity_logits: (N,) logit of the opacity; +inf (opacity exactly 1) and -inf are allowed.
+        sh: (N, K, 3) spherical-harmonic colour coefficients, K = (d+1)^2, d = 0..3.
+
+    All tensors share one device and floating dtype. ``Splats`` is a plain container: operations
+    return new objects and never modify tensors in place.
+    """
+
+    means: Tensor
+    quats: Tensor
+    log_scales: Tensor
+    opacity_logits: Tensor
+    sh: Tensor
+
+    def __post_init__(self) -> None:
+        self._check_shapes()
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_numpy(
+        cls,
+        means: np.ndarray,
+        quats: np.ndarray,
+        log_scales: np.ndarray,
+        opacity_logits: np.ndarray,
+        sh: np.ndarray,
+        device: str | torch.device = "cpu",
+        dtype: torch.dtype = torch.float32,
+    ) -> Splats:
+        """Build from numpy arrays (copied only where dtype or layout require it)."""
+        def t(a: np.ndarray) -> Tensor:
+            return torch.as_tensor(np.ascontiguousarray(a), device=device).to(dtype)
+
+        return cls(t(means), t(quats), t(log_scales), t(opacity_logits), t(sh))
+
+    @classmethod
+    def empty(cls, sh_degree: int = 0, device: str | torch.device = "cpu",
+              dtype: torch.dtype = torch.float32) -> Splats:
+        """A set of zero splats."""
+        k = num_sh_coeffs(sh_degree)
+        z = lambda *s: torch.zeros(*s, device=device, dtype=dtype)  # noqa: E731
+        return cls(z(0, 3), z(0, 4), z(0, 3), z(0), z(0, k, 3))
+
+    @staticmethod
+    def concat(parts: Sequence[Splats]) -> Splats:
+        """Concatenate splat sets; SH of lower degree is zero-padded to the highest degree."""
+        if not parts:
+            raise ValueError("concat needs at least one Splats")
+        degree = max(p.sh_degree for p in parts)
+        parts = [p.with_sh_degree(degree) for p in parts]
+        return Splats(*(torch.cat([getattr(p, f) for p in parts]) for f in FIELD_NAMES))
+
+    # ------------------------------------------------------------------ basic properties
+    def __len__(self) -> int:
+        return self.means.shape[0]
+
+    @property
+    def num_splats(self) -> int:
+        return len(self)
+
+    @property
+    def sh_degree(self) -> int:
+        return sh_degree_from_coeffs(self.sh.shape[1])
+
+    @property
+    def device(self) -> torch.device:
+        return self.means.device
+
+    @property
+    def dtype(self) -> torch.dtype:
+        return self.means.dtype
+
+    def tensors(self) -> dict[str, Tensor]:
+        """The five fields by name."""
+        return {f: getattr(self, f) for f in FIELD_NAMES}
+
+    # ------------------------------------------------------------------ activated values
+    @property
+    def scales(self) -> Tensor:
+        """(N, 3) standard deviations along the local axes."""
+        return self.log_scales.exp()
+
+    @property
+    def opacities(self) -> Tensor:
+        """(N,) opacities in [0, 1]; logits of +-inf give exactly 1 / 0."""
+        return torch.sigmoid(self.opacity_logits)
+
+    @property
+    def unit_quats(self) -> Tensor:
+        """(N, 4) normalised quaternions (w, x, y, z)."""
+        return torch.nn.functional.normalize(self.quats, dim=-1)
+
+    @property
+    def rotations(self) -> Tensor:
+        """(N, 3, 3) rotation matrices; column j is local axis j in world coordinates."""
+        return quat_to_rotmat(self.quats)
+
+    @property
+    def covariances(self) -> Tensor:
+        """(N, 3, 3) covariance matrices R diag(s^2) R^T."""
+        r = self.rotations
+        rs = r * self.scales.unsqueeze(-2)
+        return rs @ rs.transpose(-1, -2)
+
+    @property
+    def colors(self) -> Tensor:
+        """(N, 3) view-independent (DC) colour, unclamped."""
+        from .sh import sh_to_rgb
+
+        return sh_to_rgb(self.sh[:, 0, :])
+
+    # ------------------------------------------------------------------ structural operations
+    def _map(self, fn: Any) -> Splats:
+        return Splats(*(fn(getattr(self, f)) for f in FIELD_NAMES))
+
+    def __getitem__(self, index: Any) -> Splats:
+        """Select splats by int, slice, index tensor/array or boolean mask; the result is a ``Splats``."""
+        if isinstance(index, int):
+            index = slice(index, index + 1) if index != -1 else slice(-1, None)
+        if isinstance(index, np.ndarray):
+            index = torch.from_numpy(index)
+        if isinstance(index, Tensor):
+            index = index.to(self.device)
+            if index.dtype == torch.bool and index.shape != (len(self),):
+                raise IndexError(f"boolean mask has shape {tuple(index.shape)}, expected ({len(self)},)")
+        return self._map(lambda t: t[index])
+
+    def to(self, device: str | torch.device | None = None, dtype: torch.dtype | None = None) -> Splats:
+        """Move / cast every tensor."""
+        return self._map(lambda t: t.to(device=device, dtype=dtype))
+
+    def detach(self) -> Splats:
+        return self._map(lambda t: t.detach())
+
+    def clone(self) -> Splats:
+        return self._map(lambda t: t.clone())
+
+    def requires_grad_(self, requires_grad: bool = True) -> Splats:
+        """Return splats whose every tensor is a fresh leaf with ``requires_grad`` set.
+
+        The tensors are detached copies, so gradients of later computations collect on them
+        (``splats.means.grad`` etc.) rather than on whatever produced the originals.
+        """
+        return self._map(lambda t: t.detach().clone().requires_grad_(requires_grad))
+
+    def with_sh_degree(self, degree: int) -> Splats:
+        """Truncate or zero-pad the SH coefficients to ``degree``."""
+        k = num_sh_coeffs(degree)
+        cur = self.sh.shape[1]
+        if k == cur:
+            return self
+        if k < cur:
+            sh = self.sh[:, :k]
+        else:
+            pad = torch.zeros(len(self), k - cur, 3, device=self.device, dtype=self.sh.dtype)
+            sh = torch.cat([self.sh, pad], dim=1)
+        return Splats(self.means, self.quats, self.log_scales, self.opacity_logits, sh)
+
+    def numpy(self) -> dict[str, np.ndarray]:
+        """Detached CPU numpy copies of the five fields."""
+        return {f: getattr(self, f).detach().cpu().numpy() for f in FIELD_NAMES}
+
+    # ------------------------------------------------------------------ validation
+    def _check_shapes(self) -> None:
+        for f in FIELD_NAMES:
+            if not isinstance(getattr(self, f), Tensor):
+                raise SplatValidationError(f"Splats.{f} must be a torch.Tensor, got {type(getattr(self, f)).__name__}")
+        n = self.means.shape[0] if self.means.ndim >= 1 else -1
+        expected = {
+            "means": (n, 3), "quats": (n, 4), "log_scales": (n, 3), "opacity_logits": (n,),
+        }
+        for f, shape in expected.items():
+            t = getattr(self, f)
+            if tuple(t.shape) != shape:
+                raise SplatValidationError(f"Splats.{f} has shape {tuple(t.shape)}, expected {shape} (N={n})")
+        if self.sh.ndim != 3 or self.sh.shape[0] != n or self.sh.shape[2] != 3:
+            raise SplatValidationError(f"Splats.sh has shape {tuple(self.sh.shape)}, expected ({n}, K, 3)")
+        try:
+            sh_degree_from_coeffs(self.sh.shape[1])
+        except ValueError as e:
+            raise SplatValidationError(f"Splats.sh: {e}") from None
+        devices = {getattr(self, f).device for f in FIELD_NAMES}
+        if len(devices) > 1:
+            raise SplatValidationError(f"Splats tensors are on different devices: {sorted(map(str, devices))}")
+
+    def validate(self) -> Splats:
+        """Check shapes and values; raise :class:`SplatValidationError` naming each bad field.
+
+        NaN is never allowed; +-inf is allowed only in ``opacity_logits`` (opacity exactly 1 or 0).
+        Quaternions must have non-zero length. Returns ``self`` so calls can be chained.
+        """
+        self._check_shapes()
+        problems = []
+        for f in FIELD_NAMES:
+            t = getattr(self, f).detach()
+            bad_rows = ~torch.isfinite(t) if f != "opacity_logits" else torch.isnan(t)
+            if bad_rows.ndim > 1:
+                bad_rows = bad_rows.flatten(1).any(1)
+            count = int(bad_rows.sum())
+            if count:
+                kind = "NaN" if f == "opacity_logits" else "NaN/Inf"
+                first = int(bad_rows.nonzero()[0, 0])
+                problems.append(f"{f}: {count} of {len(self)} splats have {kind} values (first at index {first})")
+        qn = self.quats.detach().norm(dim=-1)
+        zero = int((qn == 0).sum())
+        if zero:
+            problems.append(f"quats: {zero} of {len(self)} splats have a zero-length quaternion")
+        if problems:
+            raise SplatValidationError("invalid splats: " + "; ".join(problems))
+        return self
+
+    def __repr__(self) -> str:
+        return f"Splats(n={len(self)}, sh_degree={self.sh_degree}, device={self.device}, dtype={self.dtype})"
+
+    def __eq__(self, other: object) -> bool:  # exact equality of every field
+        if not isinstance(other, Splats):
+            return NotImplemented
+        return all(torch.equal(getattr(self, f.name), getattr(other, f.name)) for f in fields(self))
+
+    __hash__ = None  # type: ignore[assignment]
