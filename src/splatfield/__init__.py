@@ -17,7 +17,7 @@ def __getattr__(name: str):  # heavy submodules load on first use
     if name in ("render", "RenderOutput"):
         mod = importlib.import_module(".render", __name__)
         return getattr(mod, name)
-    if name in ("metrics", "example"):
+    if name in ("metrics", "example", "field", "vae", "compare"):
         return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'splatfield' has no attribute {name!r}")
 

@@ -58,7 +58,8 @@ def example_scene(sh_degree: int = 3, seed: int = 0) -> Splats:
         -3 * torch.sin(3 * t) * torch.sin(2 * t) + 2 * r * torch.cos(2 * t),
     ], -1)
     tangent = torch.nn.functional.normalize(tangent, dim=-1)
-    normal = torch.nn.functional.normalize(torch.cross(tangent, torch.tensor([[0.0, 1.0, 0.0]]).expand_as(tangent), -1), dim=-1)
+    world_y = torch.tensor([[0.0, 1.0, 0.0]]).expand_as(tangent)
+    normal = torch.nn.functional.normalize(torch.cross(tangent, world_y, -1), dim=-1)
     binormal = torch.cross(tangent, normal, -1)
     tube = 0.12
     pos = centre + tube * (torch.cos(phi)[:, None] * normal + torch.sin(phi)[:, None] * binormal)
