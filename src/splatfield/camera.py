@@ -36,16 +36,18 @@ class Camera:
     name: str = ""
 
     def __post_init__(self) -> None:
-        self.world_to_camera = np.asarray(self.world_to_camera, dtype=np.float64)
+        self.world_to_camera = np.array(self.world_to_camera, dtype=np.float64)
         if self.world_to_camera.shape != (4, 4):
             raise CameraFormatError(f"world_to_camera must be 4x4, got shape {self.world_to_camera.shape}")
         if not np.isfinite(self.world_to_camera).all():
             raise CameraFormatError("world_to_camera has non-finite entries")
+        if int(self.width) != self.width or int(self.height) != self.height or self.width <= 0 or self.height <= 0:
+            raise CameraFormatError(f"image size must be positive integers, got {self.width}x{self.height}")
         self.width, self.height = int(self.width), int(self.height)
-        if self.width <= 0 or self.height <= 0:
-            raise CameraFormatError(f"image size must be positive, got {self.width}x{self.height}")
-        if not (self.fx > 0 and self.fy > 0):
-            raise CameraFormatError(f"focal lengths must be positive, got fx={self.fx}, fy={self.fy}")
+        if not (self.fx > 0 and self.fy > 0 and math.isfinite(self.fx) and math.isfinite(self.fy)):
+            raise CameraFormatError(f"focal lengths must be positive and finite, got fx={self.fx}, fy={self.fy}")
+        if not (math.isfinite(self.cx) and math.isfinite(self.cy)):
+            raise CameraFormatError(f"principal point must be finite, got cx={self.cx}, cy={self.cy}")
         self.fx, self.fy, self.cx, self.cy = map(float, (self.fx, self.fy, self.cx, self.cy))
 
     # ------------------------------------------------------------------ derived quantities
@@ -159,8 +161,13 @@ def save_cameras(cameras: Sequence[Camera], path: str | os.PathLike) -> None:
 
 
 def load_cameras(path: str | os.PathLike) -> list[Camera]:
-    """Read splatfield's JSON camera file, a NeRF ``transforms.json`` or a COLMAP model folder/file."""
+    """Read splatfield's JSON camera file, a NeRF ``transforms.json``, a COLMAP model folder/file or a
+    Middlebury multi-view ``*_par.txt`` file."""
     path = os.fspath(path)
+    if path.endswith("_par.txt"):
+        from .io.middlebury import read_middlebury_par
+
+        return read_middlebury_par(path)
     if os.path.isdir(path) or path.endswith((".bin", ".txt")):
         from .io.colmap import read_colmap_cameras
 
@@ -222,7 +229,9 @@ def orbit_cameras(
     lo, hi = robust_bounds(means)
     center = (lo + hi) / 2
     radius = max(float(np.linalg.norm(hi - lo)) / 2, 1e-6)
-    up_v = np.asarray(up, dtype=np.float64)
+    up_v = np.array(up, dtype=np.float64)
+    if up_v.shape != (3,) or not np.isfinite(up_v).all() or np.linalg.norm(up_v) == 0:
+        raise ValueError(f"up must be a finite non-zero 3-vector, got {up!r}")
     up_v /= np.linalg.norm(up_v)
     # two unit vectors spanning the horizontal plane
     helper = np.array([1.0, 0, 0]) if abs(up_v[0]) < 0.9 else np.array([0, 0, 1.0])
@@ -231,7 +240,7 @@ def orbit_cameras(
     e2 = np.cross(up_v, e1)
     fy = 0.5 * height / math.tan(math.radians(fov_y_degrees) / 2)
     fov_min = 2 * math.atan(min(width, height) / (2 * fy))
-    dist = distance_factor * radius / math.sin(fov_min / 2) * 0.85
+    dist = distance_factor * radius / math.sin(fov_min / 2)
     el = math.radians(elevation_degrees)
     cams = []
     for i in range(n):
