@@ -1,0 +1,361 @@
+"""SuperSplat / PlayCanvas "compressed PLY": splats quantised in chunks of 256.
+
+Layout (as written by @playcanvas/splat-transform's ``write-compressed-ply.ts`` and read by its
+``read-ply.ts``), binary little-endian:
+
+* ``chunk`` element, one record per 256 splats, float32 ``min_x min_y min_z max_x max_y max_z``,
+  ``min_scale_x..z max_scale_x..z`` (log-scales) and, in files newer than SuperSplat's first version,
+  ``min_r min_g min_b max_r max_g max_b`` (colour ranges). Older files have only the first 12 floats; their
+  colours are stored directly in [0, 1].
+* ``vertex`` element, 4 uint32 per splat:
+  ``packed_position`` 11-10-11 bits (x in the top bits) within the chunk's box;
+  ``packed_rotation`` 2 bits (top) naming the largest component of the unit quaternion (w, x, y, z), made
+  positive, then the other three in order, 10 bits each, as ``v * sqrt(2)/2 + 0.5``;
+  ``packed_scale`` 11-10-11 within the chunk's log-scale range;
+  ``packed_color`` 8-8-8-8, r in the top byte: colour ``f_dc * C0 + 0.5`` within the chunk's range, then
+  alpha = sigmoid(opacity).
+* optional ``sh`` element: uchar ``f_rest_0..`` in graphdeco's channel-major order, byte
+  ``trunc((sh / 8 + 0.5) * 256)``; decoded as ``((b + 0.5) / 256 - 0.5) * 8`` except that 0 and 255 decode to
+  the range ends -4 and 4.
+
+Alpha 255 decodes to opacity exactly 1 (logit +inf) and alpha 0 to opacity 0 (logit -inf).
+
+Writing sorts the splats into Morton (Z-curve) order of their positions before chunking, as splat-transform
+does: chunks then cover small boxes, which is what makes the quantisation accurate. The file's order therefore
+differs from the input's; pass ``morton=False`` to keep the input order (larger boxes, coarser positions).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import torch
+
+from .._atomic import atomic_write
+from ..errors import SplatFormatError
+from ..sh import C0, num_sh_coeffs, sh_degree_from_coeffs
+from ..splats import Splats
+from ._plyheader import PlyHeader, read_header
+
+CHUNK_SIZE = 256
+
+_POSITION_BOUNDS = ("min_x", "min_y", "min_z", "max_x", "max_y", "max_z")
+_SCALE_BOUNDS = ("min_scale_x", "min_scale_y", "min_scale_z", "max_scale_x", "max_scale_y", "max_scale_z")
+_COLOR_BOUNDS = ("min_r", "min_g", "min_b", "max_r", "max_g", "max_b")
+CHUNK_PROPERTIES = _POSITION_BOUNDS + _SCALE_BOUNDS + _COLOR_BOUNDS
+VERTEX_PROPERTIES = ("packed_position", "packed_rotation", "packed_scale", "packed_color")
+
+# f_rest count per colour channel -> SH degree, for the optional sh element
+_DEGREE_OF_REST_COUNT = {9: 1, 24: 2, 45: 3}
+
+# splat-transform clamps the log-scale ranges: trained scenes sometimes hold log-scales of -inf.
+_SCALE_LIMIT = 20.0
+# Ranges narrower than this are stored as a single value (every splat quantises to the minimum).
+_MIN_RANGE = 1e-5
+_ROT_NORM = np.sqrt(2.0) * 0.5
+
+
+# ---------------------------------------------------------------------------------------------- reading
+def _unorm(bits_value: np.ndarray, shift: int, bits: int) -> np.ndarray:
+    """The ``bits``-bit field at ``shift`` of uint32 words as a float in [0, 1]."""
+    top = (1 << bits) - 1
+    return ((bits_value >> np.uint32(shift)) & np.uint32(top)).astype(np.float64) / top
+
+
+def _lerp(lo: np.ndarray, hi: np.ndarray, t: np.ndarray) -> np.ndarray:
+    # the reader's formula, lo*(1-t) + hi*t, so that decoded values agree with splat-transform to the bit
+    return lo * (1.0 - t) + hi * t
+
+
+def _decode_unorm3(words: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """11-10-11 packed words (N,) -> (N, 3) values within per-splat ranges lo, hi (N, 3)."""
+    t = np.stack([_unorm(words, 21, 11), _unorm(words, 11, 10), _unorm(words, 0, 11)], axis=-1)
+    return _lerp(lo, hi, t)
+
+
+def _decode_rotation(words: np.ndarray) -> np.ndarray:
+    """Smallest-three packed words (N,) -> (N, 4) unit quaternions (w, x, y, z)."""
+    rest = np.stack([(_unorm(words, s, 10) - 0.5) / _ROT_NORM for s in (20, 10, 0)], axis=-1)
+    largest_value = np.sqrt(np.maximum(0.0, 1.0 - (rest * rest).sum(-1)))
+    largest = (words >> np.uint32(30)).astype(np.int64)
+    quats = np.empty((len(words), 4))
+    # component j of the quaternion is the largest one, or the j-th (j-1-th after the largest) of the rest
+    for j in range(4):
+        quats[:, j] = np.where(
+            largest == j, largest_value, rest[np.arange(len(words)), np.minimum(j - (largest < j), 2)]
+        )
+    return quats
+
+
+def _alpha_to_logit(alpha: np.ndarray) -> np.ndarray:
+    """Logit of alpha in [0, 1]; exactly 0 and 1 give -inf and +inf."""
+    with np.errstate(divide="ignore"):
+        return np.log(alpha) - np.log1p(-alpha)
+
+
+def _check_element(header: PlyHeader, name: str, path: str, required: tuple[str, ...]) -> np.dtype:
+    element = header.element(name)
+    if element is None:
+        raise SplatFormatError(f"{path}: compressed PLY has no {name!r} element")
+    missing = [p for p in required if p not in element.property_names]
+    if missing:
+        raise SplatFormatError(f"{path}: the {name!r} element lacks {', '.join(missing)}")
+    return element.dtype
+
+
+def _element_records(data: bytes, header: PlyHeader, name: str, path: str) -> np.ndarray:
+    element = header.element(name)
+    offset = header.data_offset(name)
+    size = element.count * element.itemsize
+    if offset + size > len(data):
+        raise SplatFormatError(
+            f"{path}: truncated: the {name!r} element needs {size} bytes at offset {offset}, "
+            f"the file has {len(data)} bytes"
+        )
+    return np.frombuffer(data, dtype=element.dtype, count=element.count, offset=offset)
+
+
+def read(path: str | os.PathLike, device: str | torch.device = "cpu", dtype: torch.dtype = torch.float32) -> Splats:
+    """Read a compressed PLY file.
+
+    Args:
+        path: the file.
+        device, dtype: of the returned tensors.
+
+    Raises:
+        SplatFormatError: not a binary little-endian PLY, missing elements or properties, too few chunks for
+            the splat count, an ``sh`` element of the wrong size, or a truncated body.
+    """
+    path = os.fspath(path)
+    header = read_header(path)
+    if header.format != "binary_little_endian":
+        raise SplatFormatError(f"{path}: compressed PLY must be binary_little_endian, not {header.format}")
+    _check_element(header, "chunk", path, _POSITION_BOUNDS + _SCALE_BOUNDS)
+    _check_element(header, "vertex", path, VERTEX_PROPERTIES)
+    with open(path, "rb") as f:
+        data = f.read()
+    chunks = _element_records(data, header, "chunk", path)
+    vertices = _element_records(data, header, "vertex", path)
+    n = len(vertices)
+    if len(chunks) < -(-n // CHUNK_SIZE):
+        raise SplatFormatError(
+            f"{path}: {n} splats need {-(-n // CHUNK_SIZE)} chunks of {CHUNK_SIZE}, the file has {len(chunks)}"
+        )
+
+    def bounds(names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+        b = np.stack([chunks[p].astype(np.float64) for p in names], axis=-1)[np.arange(n) // CHUNK_SIZE]
+        return b[:, :3], b[:, 3:]
+
+    def word(name: str) -> np.ndarray:
+        return vertices[name].astype(np.uint32)
+
+    means = _decode_unorm3(word("packed_position"), *bounds(_POSITION_BOUNDS))
+    log_scales = _decode_unorm3(word("packed_scale"), *bounds(_SCALE_BOUNDS))
+    quats = _decode_rotation(word("packed_rotation"))
+
+    color_words = word("packed_color")
+    rgb = np.stack([_unorm(color_words, s, 8) for s in (24, 16, 8)], axis=-1)
+    if all(p in chunks.dtype.names for p in _COLOR_BOUNDS):
+        rgb = _lerp(*bounds(_COLOR_BOUNDS), rgb)
+    opacity_logits = _alpha_to_logit(_unorm(color_words, 0, 8))
+
+    sh = _read_sh(data, header, n, path)
+    sh[:, 0] = (rgb - 0.5) / C0
+    return Splats.from_numpy(means, quats, log_scales, opacity_logits, sh, device=device, dtype=dtype)
+
+
+def _read_sh(data: bytes, header: PlyHeader, n: int, path: str) -> np.ndarray:
+    """(N, K, 3) SH with the DC left zero, from the optional ``sh`` element."""
+    element = header.element("sh")
+    if element is None:
+        return np.zeros((n, 1, 3))
+    rest = [p for p in element.property_names if p.startswith("f_rest_")]
+    if len(rest) not in _DEGREE_OF_REST_COUNT:
+        raise SplatFormatError(f"{path}: the 'sh' element has {len(rest)} f_rest properties, expected 9, 24 or 45")
+    if element.count != n:
+        raise SplatFormatError(f"{path}: the 'sh' element has {element.count} records for {n} splats")
+    names = [f"f_rest_{i}" for i in range(len(rest))]
+    missing = [p for p in names if p not in rest]
+    if missing:
+        raise SplatFormatError(f"{path}: the 'sh' element lacks {', '.join(missing)}")
+    records = _element_records(data, header, "sh", path)
+    b = np.stack([records[p].astype(np.float64) for p in names], axis=-1)
+    unit = np.where(b == 0, 0.0, np.where(b == 255, 1.0, (b + 0.5) / 256))
+    per_channel = len(rest) // 3
+    sh = np.zeros((n, per_channel + 1, 3))
+    # channel-major in the file: all red coefficients, then green, then blue
+    sh[:, 1:] = ((unit - 0.5) * 8).reshape(n, 3, per_channel).transpose(0, 2, 1)
+    return sh
+
+
+# ---------------------------------------------------------------------------------------------- writing
+def _spread_bits(v: np.ndarray) -> np.ndarray:
+    """Insert two zero bits between each of the low 10 bits of v (for 3-d Morton codes)."""
+    v = v.astype(np.uint32) & np.uint32(0x3FF)
+    for shift, mask in ((16, 0xFF0000FF), (8, 0x0300F00F), (4, 0x030C30C3), (2, 0x09249249)):
+        v = (v ^ (v << np.uint32(shift))) & np.uint32(mask)
+    return v
+
+
+def _morton_codes(xyz: np.ndarray) -> np.ndarray | None:
+    """30-bit Morton codes of points quantised to 1024 cells per axis of their box; None if degenerate."""
+    if len(xyz) == 0:
+        return None
+    lo, hi = xyz.min(0), xyz.max(0)
+    extent = hi - lo
+    if not np.isfinite(extent).all() or not extent.any():
+        return None
+    with np.errstate(divide="ignore"):
+        mul = np.where(extent == 0, 0.0, 1024.0 / extent)
+    cells = np.minimum(1023.0, (xyz - lo) * mul).astype(np.uint32)
+    x, y, z = (_spread_bits(cells[:, i]) for i in range(3))
+    return (z << np.uint32(2)) + (y << np.uint32(1)) + x
+
+
+def morton_order(xyz: np.ndarray) -> np.ndarray:
+    """Permutation sorting points (N, 3) into Morton order, splat-transform's way.
+
+    Codes use 10 bits per axis over the points' box; the sort is stable, and any run of more than 256 points
+    sharing one code is re-sorted by codes computed over that run's own box.
+    """
+    order = np.arange(len(xyz))
+    pending = [(0, len(xyz))]
+    while pending:
+        start, end = pending.pop()
+        segment = order[start:end]
+        codes = _morton_codes(xyz[segment])
+        if codes is None:
+            continue
+        perm = np.argsort(codes, kind="stable")
+        order[start:end] = segment[perm]
+        codes = codes[perm]
+        cuts = np.flatnonzero(np.diff(codes)) + 1
+        run_starts, run_ends = np.r_[0, cuts], np.r_[cuts, len(codes)]
+        big = run_ends - run_starts > CHUNK_SIZE
+        pending.extend(zip((start + run_starts[big]).tolist(), (start + run_ends[big]).tolist(), strict=True))
+    return order
+
+
+def _normalize(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """x mapped to [0, 1] within [lo, hi], with the writer's rules for values at or past the ends."""
+    rng = hi - lo
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (x - lo) / rng
+    t = np.where(rng < _MIN_RANGE, 0.0, t)
+    t = np.where(x >= hi, 1.0, t)
+    return np.where(x <= lo, 0.0, t)
+
+
+def _pack_unorm(t: np.ndarray, bits: int) -> np.ndarray:
+    top = (1 << bits) - 1
+    return np.clip(np.floor(t * top + 0.5), 0, top).astype(np.uint32)
+
+
+def _pack_111011(t: np.ndarray) -> np.ndarray:
+    """(..., 3) values in [0, 1] -> 11-10-11 uint32 words."""
+    return (
+        (_pack_unorm(t[..., 0], 11) << np.uint32(21))
+        | (_pack_unorm(t[..., 1], 10) << np.uint32(11))
+        | _pack_unorm(t[..., 2], 11)
+    )
+
+
+def _pack_rotation(quats: np.ndarray) -> np.ndarray:
+    """(N, 4) quaternions (w, x, y, z) -> smallest-three uint32 words."""
+    norm = np.sqrt((quats * quats).sum(-1, keepdims=True))
+    # a zero quaternion has no rotation; store the identity rather than dividing by zero
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q = np.where(norm > 0, quats * (1.0 / norm), np.array([1.0, 0.0, 0.0, 0.0]))
+    largest = np.abs(q).argmax(-1)
+    rows = np.arange(len(q))
+    q = np.where(q[rows, largest, None] < 0, -q, q)
+    words = largest.astype(np.uint32)
+    for k in range(3):
+        # the k-th component other than the largest
+        j = k + (largest <= k)
+        words = (words << np.uint32(10)) | _pack_unorm(q[rows, j] * _ROT_NORM + 0.5, 10)
+    return words
+
+
+def _chunk_bounds(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-chunk min and max of (C, 256, 3) values -> (C, 1, 3) each."""
+    return values.min(1, keepdims=True), values.max(1, keepdims=True)
+
+
+def _header_text(num_splats: int, num_rest: int) -> bytes:
+    lines = [
+        "ply",
+        "format binary_little_endian 1.0",
+        "comment Generated by splatfield",
+        f"element chunk {-(-num_splats // CHUNK_SIZE)}",
+        *(f"property float {p}" for p in CHUNK_PROPERTIES),
+        f"element vertex {num_splats}",
+        *(f"property uint {p}" for p in VERTEX_PROPERTIES),
+    ]
+    if num_rest:
+        lines += [f"element sh {num_splats}", *(f"property uchar f_rest_{i}" for i in range(num_rest))]
+    return ("\n".join(lines) + "\nend_header\n").encode("ascii")
+
+
+def write(splats: Splats, path: str | os.PathLike, morton: bool = True) -> None:
+    """Write ``splats`` as a compressed PLY file (atomically), packed exactly as splat-transform packs them.
+
+    Args:
+        splats: the splats; values are taken as float32, as splat-transform holds them.
+        path: the target file.
+        morton: sort the splats into Morton order first (the default, as splat-transform does; the file's
+            order then differs from ``splats``). With False the input order is kept, at the cost of larger
+            chunk boxes and so coarser positions.
+    """
+    arrays = {k: v.astype(np.float32).astype(np.float64) for k, v in splats.numpy().items()}
+    n = len(splats)
+    order = morton_order(arrays["means"]) if morton else np.arange(n)
+    num_chunks = -(-n // CHUNK_SIZE)
+    # the last chunk is filled up with copies of the last splat, which leaves its bounds unchanged
+    padded = np.concatenate([order, np.full(num_chunks * CHUNK_SIZE - n, order[-1] if n else 0)])
+
+    def chunked(name: str) -> np.ndarray:
+        v = arrays[name][padded]
+        return v.reshape(num_chunks, CHUNK_SIZE, *v.shape[1:])
+
+    positions = chunked("means")
+    pos_lo, pos_hi = _chunk_bounds(positions)
+    log_scales = chunked("log_scales")
+    scale_lo, scale_hi = (np.clip(b, -_SCALE_LIMIT, _SCALE_LIMIT) for b in _chunk_bounds(log_scales))
+    # colours are rounded to float32 before their bounds are taken, as in splat-transform's Float32Array
+    colors = (chunked("sh")[:, :, 0] * C0 + 0.5).astype(np.float32).astype(np.float64)
+    color_lo, color_hi = _chunk_bounds(colors)
+    with np.errstate(over="ignore"):
+        alpha = 1.0 / (1.0 + np.exp(-chunked("opacity_logits")))
+
+    color_t = _normalize(colors, color_lo, color_hi)
+    vertex = np.stack(
+        [
+            _pack_111011(_normalize(positions, pos_lo, pos_hi)),
+            _pack_rotation(chunked("quats").reshape(-1, 4)).reshape(num_chunks, CHUNK_SIZE),
+            _pack_111011(_normalize(log_scales, scale_lo, scale_hi)),
+            (_pack_unorm(color_t[..., 0], 8) << np.uint32(24))
+            | (_pack_unorm(color_t[..., 1], 8) << np.uint32(16))
+            | (_pack_unorm(color_t[..., 2], 8) << np.uint32(8))
+            | _pack_unorm(alpha, 8),
+        ],
+        axis=-1,
+    ).reshape(-1, 4)[:n]
+    chunk_data = np.concatenate(
+        [pos_lo, pos_hi, scale_lo, scale_hi, color_lo, color_hi], axis=-1
+    ).reshape(num_chunks, len(CHUNK_PROPERTIES))
+
+    degree = sh_degree_from_coeffs(splats.sh.shape[1])
+    per_channel = num_sh_coeffs(degree) - 1
+    sh_rest = arrays["sh"][order, 1:].transpose(0, 2, 1).reshape(n, 3 * per_channel)
+    sh_bytes = np.clip(np.trunc((sh_rest / 8 + 0.5) * 256), 0, 255).astype(np.uint8)
+
+    with atomic_write(path) as f:
+        f.write(_header_text(n, 3 * per_channel))
+        f.write(chunk_data.astype("<f4").tobytes())
+        f.write(vertex.astype("<u4").tobytes())
+        f.write(sh_bytes.tobytes())
+
+
+__all__ = ["CHUNK_SIZE", "read", "write", "morton_order"]

@@ -1,0 +1,304 @@
+"""graphdeco-inria Gaussian-splatting PLY: one ``vertex`` element with position, SH, opacity, scale, rotation.
+
+Reading goes by property name, so other writers' orders (splat-transform: ``x y z rot_* scale_* opacity
+f_dc_*``, no normals), extra properties (SuperSplat's ``transform``) and other numeric types (``double``,
+integers) load too; ASCII, binary little- and big-endian bodies are read. The SH degree (0-3) follows from the
+number of ``f_rest_*`` properties, which are channel-major: the first K-1 are red, then green, then blue.
+``opacity`` is a logit, ``scale_*`` natural logs, ``rot_0..3`` the quaternion (w, x, y, z).
+
+Writing produces exactly the layout of graphdeco-inria's ``save_ply`` (float32, binary little-endian,
+``x y z nx ny nz f_dc_* f_rest_* opacity scale_* rot_*``, zero normals), so write -> read -> write is
+byte-identical. An opacity of exactly 1 (logit +inf) is written as the float ``inf``.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+
+import numba
+import numpy as np
+import torch
+from numpy.lib.recfunctions import structured_to_unstructured
+
+from .._atomic import atomic_write
+from ..errors import SplatFormatError, SplatValidationError
+from ..sh import num_sh_coeffs
+from ..splats import Splats
+from ._plyheader import PlyElement, PlyHeader, read_header
+
+_REQUIRED = (
+    "x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity",
+    "scale_0", "scale_1", "scale_2", "rot_0", "rot_1", "rot_2", "rot_3",
+)
+_DEGREE_OF_REST_COUNT = {0: 0, 9: 1, 24: 2, 45: 3}
+
+# Records are de-interleaved in blocks of this many bytes: small enough to stay in cache and to keep the
+# loader's memory at about the size of the result, large enough that per-block overhead is negligible.
+_BLOCK_BYTES = 1 << 20
+# Files of fewer blocks are read on the calling thread: starting the prefetch thread would cost more.
+_PREFETCH_MIN_BLOCKS = 8
+
+def property_names(sh_degree: int) -> list[str]:
+    """Vertex property names of graphdeco's layout for ``sh_degree``, in file order."""
+    n_rest = 3 * (num_sh_coeffs(sh_degree) - 1)
+    return (
+        ["x", "y", "z", "nx", "ny", "nz", "f_dc_0", "f_dc_1", "f_dc_2"]
+        + [f"f_rest_{i}" for i in range(n_rest)]
+        + ["opacity", "scale_0", "scale_1", "scale_2", "rot_0", "rot_1", "rot_2", "rot_3"]
+    )
+
+
+def _source_columns(vertex: PlyElement, path: str) -> tuple[int, dict[str, list[int]]]:
+    """SH degree and, per output field, the vertex property index of each of its (flattened) columns."""
+    names = vertex.property_names
+    index = {name: i for i, name in enumerate(names)}
+    missing = [name for name in _REQUIRED if name not in index]
+    if missing:
+        raise SplatFormatError(f"{path}: the vertex element lacks required properties: {', '.join(missing)}")
+    rest = [name for name in names if name.startswith("f_rest_")]
+    if len(rest) not in _DEGREE_OF_REST_COUNT:
+        raise SplatFormatError(
+            f"{path}: {len(rest)} f_rest_* properties; expected 0, 9, 24 or 45 (SH degree 0, 1, 2 or 3)"
+        )
+    if set(rest) != {f"f_rest_{i}" for i in range(len(rest))}:
+        raise SplatFormatError(f"{path}: the f_rest_* properties are not numbered f_rest_0..f_rest_{len(rest) - 1}")
+    degree = _DEGREE_OF_REST_COUNT[len(rest)]
+    per_channel = len(rest) // 3
+    sh = []
+    for k in range(num_sh_coeffs(degree)):
+        for c in range(3):
+            sh.append(index[f"f_dc_{c}"] if k == 0 else index[f"f_rest_{c * per_channel + k - 1}"])
+    columns = {
+        "means": [index[n] for n in ("x", "y", "z")],
+        "quats": [index[f"rot_{i}"] for i in range(4)],
+        "log_scales": [index[f"scale_{i}"] for i in range(3)],
+        "opacity_logits": [index["opacity"]],
+        "sh": sh,
+    }
+    return degree, columns
+
+
+@numba.njit(nogil=True, cache=True)
+def _scatter(table, start, means_cols, quat_cols, scale_cols, opacity_col, sh_cols,
+             means, quats, log_scales, opacity, sh):  # pragma: no cover - compiled
+    """Copy the rows of a (rows, P) float32 table into rows ``start..`` of the outputs in one pass.
+
+    Returns how many rows fail ``Splats.validate`` (NaN/Inf outside opacity, NaN opacity, zero quaternion),
+    so valid files need no second pass; ``v - v != 0`` is true exactly for NaN and +-Inf.
+    """
+    bad = 0
+    for r in range(table.shape[0]):
+        i = start + r
+        nonfinite = False
+        for j in range(3):
+            v = table[r, means_cols[j]]
+            means[i, j] = v
+            nonfinite |= v - v != 0
+        nonzero = False
+        for j in range(4):
+            v = table[r, quat_cols[j]]
+            quats[i, j] = v
+            nonfinite |= v - v != 0
+            nonzero |= v != 0
+        for j in range(3):
+            v = table[r, scale_cols[j]]
+            log_scales[i, j] = v
+            nonfinite |= v - v != 0
+        v = table[r, opacity_col]
+        opacity[i] = v
+        nonfinite |= v != v
+        for j in range(sh_cols.shape[0]):
+            v = table[r, sh_cols[j]]
+            sh[i, j] = v
+            nonfinite |= v - v != 0
+        bad += nonfinite or not nonzero
+    return bad
+
+
+def _table_maker(vertex: PlyElement):
+    """Function turning a block of binary vertex records into a (rows, P) native float32 table."""
+    types = {p.dtype for p in vertex.properties}
+    record = vertex.dtype
+
+    def as_table(block: np.ndarray, rows: int) -> np.ndarray:
+        with np.errstate(over="ignore"):  # doubles beyond float32 become inf and fail validation
+            if len(types) == 1:
+                (kind,) = types
+                table = block.view(kind).reshape(rows, -1)
+                return table if table.dtype == np.float32 else table.astype(np.float32)
+            return structured_to_unstructured(block.view(record), dtype=np.float32)
+
+    return as_table
+
+
+def _read_ascii(f, header: PlyHeader, vertex: PlyElement, path: str) -> np.ndarray:
+    """(N, P) float64 table of the vertex records of an ASCII body (one record per line)."""
+    before = 0
+    for e in header.elements:
+        if e is vertex:
+            break
+        before += e.count
+    lines = f.read().decode("latin-1").splitlines()
+    if len(lines) < before + vertex.count:
+        raise SplatFormatError(
+            f"{path}: truncated: the header promises {before + vertex.count} records before the end of the vertex "
+            f"element but the body has {len(lines)} lines"
+        )
+    n_props = len(vertex.properties)
+    if vertex.count == 0:
+        return np.empty((0, n_props))
+    try:
+        table = np.loadtxt(lines[before : before + vertex.count], dtype=np.float64, comments=None, ndmin=2)
+    except ValueError as e:
+        raise SplatFormatError(f"{path}: malformed ASCII vertex data: {e}") from None
+    if table.shape != (vertex.count, n_props):
+        raise SplatFormatError(f"{path}: ASCII vertex records have {table.shape[1]} values, expected {n_props}")
+    return table
+
+
+def read(path: str | os.PathLike, device: str | torch.device = "cpu", dtype: torch.dtype = torch.float32) -> Splats:
+    """Read a Gaussian-splatting PLY file (any property order, extra properties, any numeric types).
+
+    Args:
+        path: the file.
+        device, dtype: of the returned tensors (values are read as float32 first).
+
+    Raises:
+        SplatFormatError: not a PLY file, malformed or unsupported header, missing properties, an
+            f_rest count that is not 0/9/24/45, a truncated body, or invalid values (NaN anywhere, Inf
+            outside opacity, zero-length quaternions).
+    """
+    path = os.fspath(path)
+    with open(path, "rb") as f:
+        header = read_header(f)
+        vertex = header.element("vertex")
+        if vertex is None:
+            raise SplatFormatError(f"{path}: the PLY file has no vertex element")
+        if vertex.has_lists:
+            raise SplatFormatError(f"{path}: the vertex element has list properties, which splats do not use")
+        degree, columns = _source_columns(vertex, path)
+        n = vertex.count
+        if header.is_binary:
+            try:
+                offset = header.data_offset("vertex")
+            except SplatFormatError as e:
+                raise SplatFormatError(f"{path}: {e}") from None
+            # Checked before allocating so a corrupt count cannot trigger a huge allocation.
+            need = offset + n * vertex.itemsize
+            size = os.fstat(f.fileno()).st_size
+            if size < need:
+                raise SplatFormatError(
+                    f"{path}: truncated: the header promises {n} vertices ({need} bytes) but the file has {size} bytes"
+                )
+        else:
+            table = _read_ascii(f, header, vertex, path)
+
+        k = num_sh_coeffs(degree)
+        tensors = {
+            "means": torch.empty(n, 3), "quats": torch.empty(n, 4), "log_scales": torch.empty(n, 3),
+            "opacity_logits": torch.empty(n), "sh": torch.empty(n, k, 3),
+        }
+        # numpy views sharing memory with the tensors: filling them fills the result without copies.
+        outputs = [t.numpy() for t in tensors.values()]
+        outputs[-1] = outputs[-1].reshape(n, 3 * k)
+        cols = [np.asarray(columns[name], dtype=np.int64) for name in tensors]
+        invalid_rows = 0
+
+        def fill(block_table: np.ndarray, start: int) -> None:
+            nonlocal invalid_rows
+            invalid_rows += _scatter(block_table, start, cols[0], cols[1], cols[2], int(cols[3][0]), cols[4], *outputs)
+
+        if header.is_binary:
+            _read_binary(f, offset, vertex, fill, path)
+        else:
+            with np.errstate(over="ignore"):
+                table = table.astype(np.float32)
+            fill(table, 0)
+
+    splats = Splats(**tensors)
+    if invalid_rows:
+        try:
+            splats.validate()
+        except SplatValidationError as e:
+            raise SplatFormatError(f"{path}: {e}") from None
+    return splats if (torch.device(device), dtype) == (torch.device("cpu"), torch.float32) else splats.to(device, dtype)
+
+
+def _read_binary(f, offset: int, vertex: PlyElement, fill, path: str) -> None:
+    """Read the vertex records block by block, a helper thread reading the next block while ``fill`` runs."""
+    n, itemsize = vertex.count, vertex.itemsize
+    rows = min(n, max(1, _BLOCK_BYTES // itemsize))
+    n_blocks = -(-n // rows) if n else 0
+    prefetch = n_blocks >= _PREFETCH_MIN_BLOCKS
+    buffers = [np.empty(rows * itemsize, dtype=np.uint8) for _ in range(2 if prefetch else 1)]
+    as_table = _table_maker(vertex)
+
+    def read_block(index: int) -> np.ndarray:
+        start = index * rows
+        m = min(rows, n - start)
+        block = buffers[index % len(buffers)][: m * itemsize]
+        f.seek(offset + start * itemsize)
+        if f.readinto(block) != len(block):
+            raise SplatFormatError(f"{path}: truncated while reading vertex {start}")
+        return as_table(block, m)
+
+    if not prefetch:
+        for index in range(n_blocks):
+            fill(read_block(index), index * rows)
+        return
+    with ThreadPoolExecutor(max_workers=1) as reader:
+        pending = reader.submit(read_block, 0)
+        for index in range(n_blocks):
+            table = pending.result()
+            if index + 1 < n_blocks:
+                pending = reader.submit(read_block, index + 1)
+            fill(table, index * rows)
+
+
+def write(splats: Splats, path: str | os.PathLike, sh_degree: int | None = None) -> None:
+    """Write ``splats`` in graphdeco-inria's PLY layout (float32, binary little-endian), atomically.
+
+    Args:
+        splats: the splats; any device or floating dtype (stored as float32).
+        path: destination; replaced only once the whole file is written.
+        sh_degree: SH degree to store (truncating or zero-padding); default the splats' own degree.
+
+    Raises:
+        SplatValidationError: the splats hold NaN, Inf outside opacity, or zero-length quaternions
+            (checked before anything is written).
+    """
+    s = splats.detach().to("cpu", torch.float32)
+    if sh_degree is not None:
+        s = s.with_sh_degree(sh_degree)
+    s.validate()
+    names = property_names(s.sh_degree)
+    n = len(s)
+    header = "".join(
+        ["ply\n", "format binary_little_endian 1.0\n", f"element vertex {n}\n"]
+        + [f"property float {name}\n" for name in names]
+        + ["end_header\n"]
+    ).encode("ascii")
+
+    means, quats, log_scales = s.means.numpy(), s.quats.numpy(), s.log_scales.numpy()
+    opacity, sh = s.opacity_logits.numpy(), s.sh.numpy()
+    per_channel = sh.shape[1] - 1
+    rest = 9 + 3 * per_channel
+    rows = max(1, _BLOCK_BYTES // (4 * len(names)))
+    buf = np.zeros((min(rows, max(n, 1)), len(names)), dtype="<f4")  # normals stay zero
+    with atomic_write(path) as f:
+        f.write(header)
+        for start in range(0, n, rows):
+            stop = min(start + rows, n)
+            b = buf[: stop - start]
+            b[:, 0:3] = means[start:stop]
+            b[:, 6:9] = sh[start:stop, 0]
+            for c in range(3):
+                b[:, 9 + c * per_channel : 9 + (c + 1) * per_channel] = sh[start:stop, 1:, c]
+            b[:, rest] = opacity[start:stop]
+            b[:, rest + 1 : rest + 4] = log_scales[start:stop]
+            b[:, rest + 4 : rest + 8] = quats[start:stop]
+            f.write(b)
+
+
+__all__ = ["property_names", "read", "write"]
