@@ -1,0 +1,152 @@
+"""Training data for the VAEs: an infinite stream of random Gaussians and a fixed validation set.
+
+The embedding is trained on random Gaussians only (Xin et al.): the distribution below covers the
+shapes, opacities and colours of real scenes, so the model generalises to scenes zero-shot. Positions
+are never encoded (the centre is stored beside the latent), so every generated Gaussian sits at the
+origin. Optionally a fraction of each batch is drawn from a pool of real Gaussians; which scenes go into
+that pool is the caller's choice and must never include the scenes the model is evaluated on.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import asdict, dataclass
+
+import torch
+
+from ..example import random_quats
+from ..sh import num_sh_coeffs
+from ..splats import Splats
+
+
+@dataclass(frozen=True)
+class GaussianDistribution:
+    """Distribution of one random training Gaussian (defaults: the authors' generator).
+
+    Attributes:
+        log_scale_range: each of the three log standard deviations is U(lo, hi), independently.
+        opacity_logit_range: the opacity logit is U(lo, hi).
+        dc_std: std of the DC SH coefficients (N(0, dc_std^2) per channel).
+        higher_sh_std: std of every coefficient of bands 1..3.
+    """
+
+    log_scale_range: tuple[float, float] = (-8.0, 0.0)
+    opacity_logit_range: tuple[float, float] = (-5.0, 10.0)
+    dc_std: float = 1.0
+    higher_sh_std: float = 0.05
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> GaussianDistribution:
+        return cls(
+            log_scale_range=tuple(d.get("log_scale_range", cls.log_scale_range)),
+            opacity_logit_range=tuple(d.get("opacity_logit_range", cls.opacity_logit_range)),
+            dc_std=float(d.get("dc_std", cls.dc_std)),
+            higher_sh_std=float(d.get("higher_sh_std", cls.higher_sh_std)),
+        )
+
+
+def random_training_splats(
+    n: int,
+    sh_degree: int,
+    generator: torch.Generator,
+    distribution: GaussianDistribution | None = None,
+    pool: Splats | None = None,
+    pool_fraction: float = 0.0,
+) -> Splats:
+    """``n`` random Gaussians centred at the origin.
+
+    Args:
+        n: number of Gaussians.
+        sh_degree: SH degree of the result (0..3).
+        generator: CPU generator all randomness is drawn from (deterministic for its state).
+        distribution: the synthetic distribution (default :class:`GaussianDistribution`).
+        pool: optional real Gaussians; ``round(pool_fraction * n)`` of the result are drawn from it with
+            replacement (their means set to zero, SH truncated / zero-padded to ``sh_degree``). Never put
+            evaluation scenes in the pool.
+        pool_fraction: share of the batch taken from ``pool`` (0..1).
+
+    Returns:
+        Splats with means (n, 3) = 0, unit quats (n, 4) uniform over SO(3), log_scales (n, 3),
+        opacity_logits (n,), sh (n, (sh_degree+1)^2, 3); float32 on the CPU.
+    """
+    dist = distribution or GaussianDistribution()
+    if not 0.0 <= pool_fraction <= 1.0:
+        raise ValueError(f"pool_fraction must be in [0, 1], got {pool_fraction}")
+    n_pool = round(pool_fraction * n) if pool is not None and len(pool) else 0
+    n_syn = n - n_pool
+    k = num_sh_coeffs(sh_degree)
+    lo, hi = dist.log_scale_range
+    olo, ohi = dist.opacity_logit_range
+    sh = torch.randn(n_syn, k, 3, generator=generator) * dist.higher_sh_std
+    sh[:, 0] = torch.randn(n_syn, 3, generator=generator) * dist.dc_std
+    synthetic = Splats(
+        means=torch.zeros(n_syn, 3),
+        quats=random_quats(n_syn, generator),
+        log_scales=lo + (hi - lo) * torch.rand(n_syn, 3, generator=generator),
+        opacity_logits=olo + (ohi - olo) * torch.rand(n_syn, generator=generator),
+        sh=sh,
+    )
+    if n_pool == 0:
+        return synthetic
+    idx = torch.randint(len(pool), (n_pool,), generator=generator)
+    real = pool[idx].to("cpu", torch.float32).with_sh_degree(sh_degree)
+    # Real opacity logits may be +-inf (opacity exactly 1 or 0): clamp to the synthetic range's scale.
+    real = Splats(torch.zeros(n_pool, 3), torch.nn.functional.normalize(real.quats, dim=-1),
+                  real.log_scales, real.opacity_logits.clamp(-20.0, 20.0), real.sh)
+    mixed = Splats.concat([synthetic, real])
+    # Shuffle so BatchNorm statistics never see a batch split into two populations by position.
+    return mixed[torch.randperm(n, generator=generator)]
+
+
+class SplatStream:
+    """Infinite iterator of fresh random training batches, resumable from its generator state.
+
+    Each ``next()`` draws a new batch of ``batch_size`` Gaussians from ``generator``; saving
+    :meth:`state` and restoring it with :meth:`set_state` continues with exactly the same batches.
+    """
+
+    def __init__(
+        self,
+        batch_size: int,
+        sh_degree: int,
+        seed: int,
+        distribution: GaussianDistribution | None = None,
+        pool: Splats | None = None,
+        pool_fraction: float = 0.0,
+    ) -> None:
+        self.batch_size = batch_size
+        self.sh_degree = sh_degree
+        self.distribution = distribution or GaussianDistribution()
+        self.pool = pool
+        self.pool_fraction = pool_fraction
+        self.generator = torch.Generator().manual_seed(seed)
+
+    def __iter__(self) -> Iterator[Splats]:
+        return self
+
+    def __next__(self) -> Splats:
+        return random_training_splats(self.batch_size, self.sh_degree, self.generator, self.distribution,
+                                      self.pool, self.pool_fraction)
+
+    def state(self) -> torch.Tensor:
+        """(uint8 bytes) generator state; store it in a checkpoint."""
+        return self.generator.get_state()
+
+    def set_state(self, state: torch.Tensor) -> None:
+        self.generator.set_state(state)
+
+
+def validation_splats(
+    n: int,
+    sh_degree: int,
+    seed: int = 1234,
+    distribution: GaussianDistribution | None = None,
+) -> Splats:
+    """A fixed validation set: ``n`` synthetic Gaussians, identical for the same arguments.
+
+    Uses its own generator so validation never disturbs the training stream.
+    """
+    return random_training_splats(n, sh_degree, torch.Generator().manual_seed(seed), distribution)

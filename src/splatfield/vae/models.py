@@ -1,0 +1,331 @@
+"""The two VAEs: the submanifold-field VAE (SF-VAE) and the parametric baseline (ParamVAE).
+
+Both share one interface: ``encode(x) -> (mu, logvar)``, ``decode(z) -> output``,
+``forward(x) -> (output, mu, logvar)`` (the latent is sampled in training mode and is ``mu`` in eval
+mode), a JSON-serialisable ``config`` and ``from_config``. The latent is (B, D).
+
+* :class:`SFVAE` reads a coloured cloud (B, P, 7) sampled on a Gaussian's iso-probability ellipsoid
+  (size and position normalised out) and decodes a cloud (B, P, 7) by deforming a unit-sphere template.
+* :class:`ParamVAE` reads the Gaussian's parameters minus position (B, F) and decodes them directly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from torch import Tensor, nn
+
+from ..field import sphere_template
+from ..sh import num_sh_coeffs
+from ..splats import Splats, quat_to_rotmat, rotmat_to_quat
+
+_ACTIVATIONS = {"relu": nn.ReLU, "silu": nn.SiLU, "gelu": nn.GELU}
+LOGVAR_RANGE = (-6.0, 3.0)  # clamp of the log-variance head: keeps exp(logvar) in a sane range early on
+
+
+def _activation(name: str) -> nn.Module:
+    if name not in _ACTIVATIONS:
+        raise ValueError(f"unknown activation {name!r}; choose from {sorted(_ACTIVATIONS)}")
+    return _ACTIVATIONS[name]()
+
+
+def _reparameterise(mu: Tensor, logvar: Tensor, training: bool) -> Tensor:
+    if not training:
+        return mu
+    return mu + torch.randn_like(mu) * torch.exp(0.5 * logvar)
+
+
+class _TemplateMLP(nn.Module):
+    """Per-point MLP ``(point (3), z (D)) -> out``; ``depth`` hidden layers of ``width``.
+
+    The first layer is split into a point part and a latent part: ``W [p; z] = W_p p + W_z z``, so
+    ``W_z z`` is computed once per sample instead of once per point (same function, less work).
+    """
+
+    def __init__(self, latent_dim: int, width: int, depth: int, out_dim: int, activation: str) -> None:
+        super().__init__()
+        self.point_in = nn.Linear(3, width, bias=False)
+        self.latent_in = nn.Linear(latent_dim, width)
+        layers: list[nn.Module] = [_activation(activation)]
+        for _ in range(depth - 1):
+            layers += [nn.Linear(width, width), _activation(activation)]
+        layers.append(nn.Linear(width, out_dim))
+        self.body = nn.Sequential(*layers)
+
+    def forward(self, points: Tensor, z: Tensor) -> Tensor:
+        """points: (P, 3) or (B, P, 3); z: (B, D) -> (B, P, out_dim)."""
+        return self.body(self.point_in(points) + self.latent_in(z).unsqueeze(1))
+
+
+class SFVAE(nn.Module):
+    """Submanifold-field VAE: PointNet encoder, sphere-template decoders g_c (geometry), g_f (colour).
+
+    Args:
+        latent_dim: D.
+        n_points: P, the number of template / cloud points.
+        encoder_widths: per-point Conv1d widths after the 7 input channels (BatchNorm + activation each),
+            followed by a max-pool and linear heads for mean and log-variance.
+        decoder_width, decoder_depth: hidden width and number of hidden layers of g_c and g_f.
+        sh_degree: SH degree of the fields it was trained on (recorded only: the architecture is the same
+            for every degree, the colour values of the field depend on it).
+        activation: "relu", "silu" or "gelu".
+        detach_points: feed g_f the decoded points detached, so the colour loss never bends geometry.
+
+    ``forward`` input / output: clouds (B, P, 7) = xyz, rgb, opacity.
+    """
+
+    kind = "sfvae"
+
+    def __init__(
+        self,
+        latent_dim: int = 32,
+        n_points: int = 144,
+        encoder_widths: Sequence[int] = (64, 128, 256),
+        decoder_width: int = 256,
+        decoder_depth: int = 2,
+        sh_degree: int = 0,
+        activation: str = "relu",
+        detach_points: bool = True,
+    ) -> None:
+        super().__init__()
+        num_sh_coeffs(sh_degree)
+        self._config = {
+            "kind": self.kind, "latent_dim": latent_dim, "n_points": n_points,
+            "encoder_widths": list(encoder_widths), "decoder_width": decoder_width,
+            "decoder_depth": decoder_depth, "sh_degree": sh_degree, "activation": activation,
+            "detach_points": detach_points,
+        }
+        self.latent_dim = latent_dim
+        self.n_points = n_points
+        self.sh_degree = sh_degree
+        self.detach_points = detach_points
+        layers: list[nn.Module] = []
+        c_in = 7
+        for w in encoder_widths:
+            layers += [nn.Conv1d(c_in, w, 1), nn.BatchNorm1d(w), _activation(activation)]
+            c_in = w
+        self.point_net = nn.Sequential(*layers)
+        self.head_mu = nn.Linear(c_in, latent_dim)
+        self.head_logvar = nn.Linear(c_in, latent_dim)
+        # Persistent buffer: a checkpoint keeps its template even if sphere_template's layout changes.
+        self.register_buffer("template", sphere_template(n_points).float())
+        self.g_c = _TemplateMLP(latent_dim, decoder_width, decoder_depth, 3, activation)
+        self.g_f = _TemplateMLP(latent_dim, decoder_width, decoder_depth, 4, activation)
+
+    @property
+    def config(self) -> dict:
+        return dict(self._config)
+
+    @classmethod
+    def from_config(cls, config: dict) -> SFVAE:
+        cfg = {k: v for k, v in config.items() if k != "kind"}
+        return cls(**cfg)
+
+    def encode(self, cloud: Tensor) -> tuple[Tensor, Tensor]:
+        """cloud (B, P, 7) -> mu (B, D), logvar (B, D)."""
+        h = self.point_net(cloud.transpose(1, 2)).amax(2)  # (B, width): permutation-invariant max-pool
+        return self.head_mu(h), self.head_logvar(h).clamp(*LOGVAR_RANGE)
+
+    def decode(self, z: Tensor) -> Tensor:
+        """z (B, D) -> cloud (B, P, 7); point i is the deformation of template point i."""
+        points = self.g_c(self.template, z)
+        feats = self.g_f(points.detach() if self.detach_points else points, z)
+        return torch.cat([points, feats], -1)
+
+    def forward(self, cloud: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        mu, logvar = self.encode(cloud)
+        return self.decode(_reparameterise(mu, logvar, self.training)), mu, logvar
+
+
+# ---------------------------------------------------------------------------------------------- ParamVAE
+_LOG_SCALE_UNIT = 4.0  # relative log-scales span about [-8, 0]; dividing by 4 gives O(1) features
+_OPACITY_EPS = 1e-6
+
+
+def canonical_rotation(quats: Tensor, log_scales: Tensor) -> tuple[Tensor, Tensor]:
+    """One canonical parameter vector among the 24 that describe the same Gaussian ellipsoid.
+
+    A Gaussian is unchanged by permuting its local axes together with its scales, by flipping an axis,
+    and by q -> -q. This sorts the scales in descending order (permuting the rotation's columns, flipping
+    one to keep det = +1) and, of the four remaining quaternions (the 180-degree turns about the local
+    axes: q, q*i, q*j, q*k, whose scalar parts are w, -x, -y, -z), keeps the one with the largest |scalar
+    part|, sign-fixed to be positive. Continuous except where scales tie or scalar parts tie.
+
+    Args:
+        quats: (N, 4) wxyz (any length); log_scales: (N, 3).
+
+    Returns:
+        unit quats (N, 4) and sorted log-scales (N, 3).
+    """
+    sorted_ls, order = log_scales.sort(dim=-1, descending=True)
+    rot = quat_to_rotmat(quats)
+    rot = rot.gather(-1, order.unsqueeze(-2).expand(-1, 3, -1))
+    flip = torch.linalg.det(rot) < 0
+    rot = torch.cat([rot[..., :2], torch.where(flip[:, None, None], -rot[..., 2:], rot[..., 2:])], -1)
+    q = rotmat_to_quat(rot)
+    w, x, y, z = q.unbind(-1)
+    cands = torch.stack([
+        torch.stack([w, x, y, z], -1),
+        torch.stack([-x, w, z, -y], -1),
+        torch.stack([-y, -z, w, x], -1),
+        torch.stack([-z, y, -x, w], -1),
+    ], -2)  # (N, 4, 4)
+    best = cands[..., 0].abs().argmax(-1)
+    q = cands.gather(-2, best[:, None, None].expand(-1, 1, 4)).squeeze(-2)
+    return torch.where(q[:, :1] < 0, -q, q), sorted_ls
+
+
+def _mlp_vae_params(n_features: int, width: int, latent_dim: int, depth: int) -> int:
+    hidden = (depth - 1) * (width * width + width)
+    encoder = n_features * width + width + hidden + 2 * (width * latent_dim + latent_dim)
+    decoder = latent_dim * width + width + hidden + width * n_features + n_features
+    return encoder + decoder
+
+
+def default_sfvae_params() -> int:
+    """Parameter count of the default :class:`SFVAE` (the capacity ParamVAE matches by default)."""
+    enc_w, d, w = (64, 128, 256), 32, 256
+    count, c_in = 0, 7
+    for c in enc_w:
+        count += c_in * c + c + 2 * c  # conv + BatchNorm affine
+        c_in = c
+    count += 2 * (c_in * d + d)
+    per_decoder = 3 * w + d * w + w + (w * w + w)
+    count += per_decoder + w * 3 + 3 + per_decoder + w * 4 + 4
+    return count
+
+
+class ParamVAE(nn.Module):
+    """Parametric baseline: an MLP VAE on a Gaussian's parameters without position.
+
+    Representation (B, F), F = 4 + 3 + 1 + 3K, all features O(1):
+
+    * unit quaternion (4), canonical among the equivalent ones (see :func:`canonical_rotation`) when
+      ``canonical`` (default): without it MSE would punish equivalent rotations;
+    * log-scales relative to the largest one, divided by 4 (3); the largest log-scale is stored beside
+      the latent exactly like the SF-VAE's field size, so both models get the same side information;
+    * opacity as ``2 sigmoid(logit) - 1`` (default) or ``logit / 5`` (1);
+    * SH coefficients raw, flattened (3K): the real SH basis is orthonormal, so MSE on them is the L2
+      error of the colour over the sphere.
+
+    Args:
+        sh_degree: fixes F (unlike the SF-VAE, the architecture depends on it).
+        latent_dim: D.
+        hidden_width: None picks the width whose parameter count best matches ``target_params``
+            (default: the default SF-VAE's), so the comparison is at equal capacity.
+        depth: hidden layers in the encoder and in the decoder.
+    """
+
+    kind = "param"
+
+    def __init__(
+        self,
+        sh_degree: int = 0,
+        latent_dim: int = 32,
+        hidden_width: int | None = None,
+        depth: int = 2,
+        activation: str = "relu",
+        opacity: str = "sigmoid",
+        canonical: bool = True,
+        target_params: int | None = None,
+    ) -> None:
+        super().__init__()
+        if opacity not in ("sigmoid", "logit"):
+            raise ValueError(f"opacity must be 'sigmoid' or 'logit', got {opacity!r}")
+        self.sh_degree = sh_degree
+        self.n_sh = num_sh_coeffs(sh_degree)
+        self.n_features = 8 + 3 * self.n_sh
+        self.latent_dim = latent_dim
+        self.opacity = opacity
+        self.canonical = canonical
+        if hidden_width is None:
+            target = target_params or default_sfvae_params()
+            hidden_width = min(range(16, 4097), key=lambda w: abs(
+                _mlp_vae_params(self.n_features, w, latent_dim, depth) - target))
+        self._config = {
+            "kind": self.kind, "sh_degree": sh_degree, "latent_dim": latent_dim,
+            "hidden_width": hidden_width, "depth": depth, "activation": activation, "opacity": opacity,
+            "canonical": canonical,
+        }
+
+        def mlp(d_in: int, d_out: int) -> nn.Sequential:
+            layers: list[nn.Module] = []
+            for i in range(depth):
+                layers += [nn.Linear(d_in if i == 0 else hidden_width, hidden_width), _activation(activation)]
+            layers.append(nn.Linear(hidden_width, d_out))
+            return nn.Sequential(*layers)
+
+        self.encoder = mlp(self.n_features, 2 * latent_dim)
+        self.decoder = mlp(latent_dim, self.n_features)
+
+    @property
+    def config(self) -> dict:
+        return dict(self._config)
+
+    @classmethod
+    def from_config(cls, config: dict) -> ParamVAE:
+        return cls(**{k: v for k, v in config.items() if k != "kind"})
+
+    # --------------------------------------------------------------------------- representation
+    def represent(self, splats: Splats) -> tuple[Tensor, Tensor]:
+        """Splats (N) -> representation (N, F) and log_size (N,) (the largest log-scale)."""
+        if splats.sh_degree != self.sh_degree:
+            splats = splats.with_sh_degree(self.sh_degree)
+        if self.canonical:
+            q, ls = canonical_rotation(splats.quats, splats.log_scales)
+        else:
+            q = torch.nn.functional.normalize(splats.quats, dim=-1)
+            q = torch.where(q[:, :1] < 0, -q, q)
+            ls = splats.log_scales
+        log_size = ls.amax(-1)
+        rel = (ls - log_size[:, None]) / _LOG_SCALE_UNIT
+        logit = splats.opacity_logits.clamp(-20.0, 20.0)  # +-inf (opacity exactly 1 / 0) stays finite
+        op = 2 * torch.sigmoid(logit) - 1 if self.opacity == "sigmoid" else logit / 5.0
+        rep = torch.cat([q, rel, op[:, None], splats.sh.reshape(len(splats), -1)], -1)
+        return rep, log_size
+
+    def to_splats(self, rep: Tensor, centers: Tensor, log_size: Tensor) -> Splats:
+        """Representation (N, F), centres (N, 3), log_size (N,) -> Splats."""
+        q = torch.nn.functional.normalize(rep[:, :4], dim=-1)
+        log_scales = rep[:, 4:7] * _LOG_SCALE_UNIT + log_size[:, None]
+        if self.opacity == "sigmoid":
+            o = ((rep[:, 7] + 1) / 2).clamp(_OPACITY_EPS, 1 - _OPACITY_EPS)
+            logit = torch.log(o) - torch.log1p(-o)
+        else:
+            logit = rep[:, 7] * 5.0
+        sh = rep[:, 8:].reshape(len(rep), self.n_sh, 3)
+        return Splats(centers, q, log_scales, logit, sh)
+
+    # --------------------------------------------------------------------------- VAE
+    def encode(self, rep: Tensor) -> tuple[Tensor, Tensor]:
+        """rep (B, F) -> mu (B, D), logvar (B, D)."""
+        mu, logvar = self.encoder(rep).chunk(2, dim=-1)
+        return mu, logvar.clamp(*LOGVAR_RANGE)
+
+    def decode(self, z: Tensor) -> Tensor:
+        """z (B, D) -> rep (B, F)."""
+        return self.decoder(z)
+
+    def forward(self, rep: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        mu, logvar = self.encode(rep)
+        return self.decode(_reparameterise(mu, logvar, self.training)), mu, logvar
+
+
+def model_from_config(config: dict) -> SFVAE | ParamVAE:
+    """Build an untrained model from its ``config`` (dispatches on ``config["kind"]``)."""
+    kind = config.get("kind")
+    if kind == SFVAE.kind:
+        return SFVAE.from_config(config)
+    if kind == ParamVAE.kind:
+        return ParamVAE.from_config(config)
+    raise ValueError(f"unknown model kind {kind!r}; expected {SFVAE.kind!r} or {ParamVAE.kind!r}")
+
+
+def count_parameters(model: nn.Module) -> int:
+    """Number of trainable parameters."""
+    return sum(p.numel() for p in model.parameters() if p.requires_grad)
+
+
+__all__ = ["SFVAE", "ParamVAE", "canonical_rotation", "count_parameters", "default_sfvae_params",
+           "model_from_config"]

@@ -1,0 +1,551 @@
+"""Training loop for the SF-VAE and the parametric baseline, resumable and deterministic under a seed.
+
+``train(config, out_dir)`` writes into ``out_dir``::
+
+    config.json                      the TrainConfig (a resumed run must match it)
+    log.csv                          one row per logged training step
+    val.csv                          one row per validation
+    checkpoints/step-NNNNNNN/        model.safetensors (weights + config metadata) and
+                                     train_state.safetensors (optimizer state, RNG states, step)
+    latest.json                      which checkpoint is the newest (replaced atomically)
+    model.safetensors                the final model (loadable with ``splatfield.vae.load``)
+
+Every random draw comes from a seeded data generator or the seeded global torch RNG, and both states are
+checkpointed, so an interrupted run resumed from its last checkpoint ends with the same weights as an
+uninterrupted one (same machine, same thread count).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import shutil
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors.torch import load as st_load
+from safetensors.torch import save as st_save
+from torch import Tensor
+
+from .._atomic import atomic_write
+from ..sh import sh_to_rgb
+from ..splats import Splats
+from .data import GaussianDistribution, SplatStream, validation_splats
+from .losses import ReconLoss, kl_divergence, make_loss, sinkhorn_w2, theta_mse
+from .models import SFVAE, ParamVAE, model_from_config
+
+MODEL_FILE = "model.safetensors"
+STATE_FILE = "train_state.safetensors"
+META_KEY = "splatfield_vae"
+# Fields that may change between an interrupted run and its resumption without changing the trajectory.
+_RUNTIME_FIELDS = {"val_every", "ckpt_every", "log_every", "keep_checkpoints", "device"}
+
+
+@dataclass
+class TrainConfig:
+    """Everything that defines a training run; flat fields so each maps to one CLI option.
+
+    Model: ``model`` ("sfvae" or "param"), ``sh_degree``, ``latent_dim``, ``n_points`` (SF-VAE cloud
+    size), ``encoder_widths``, ``decoder_width``, ``decoder_depth`` (SF-VAE), ``param_width`` (None:
+    match the SF-VAE's parameter count), ``param_depth`` (ParamVAE), ``activation``.
+
+    Loss: ``loss`` is the field loss ("w2", "chamfer", or "none": ParamVAE on theta only), with colour
+    weight ``lam`` (``opacity_weight``: None = ``lam``) and, for "w2", ``blur``, ``debias``, ``scaling``,
+    ``sinkhorn_iters`` (per epsilon stage), ``sinkhorn_final_iters``. ``theta_weight`` weighs the
+    ParamVAE's parameter-space MSE (ignored by the SF-VAE). ``beta`` weighs the KL term.
+
+    Optimisation: AdamW (``lr``, ``weight_decay``), linear warm-up over ``warmup_steps`` then cosine
+    decay to ``lr * min_lr_ratio`` at ``steps``; ``samples`` (if set) overrides ``steps`` as
+    ceil(samples / batch_size); ``grad_clip`` (0: off).
+
+    Data: synthetic Gaussians (``log_scale_min/max``, ``opacity_logit_min/max``, ``dc_std``,
+    ``higher_sh_std``), optionally mixed with ``pool_fraction`` of Gaussians drawn from the scenes in
+    ``pool_paths`` (never the evaluation scenes). Validation: ``val_size`` Gaussians from ``val_seed``,
+    every ``val_every`` steps, field W2 measured with ``val_blur`` / ``val_lam``.
+    """
+
+    model: str = "sfvae"
+    sh_degree: int = 0
+    latent_dim: int = 32
+    n_points: int = 144
+    encoder_widths: list[int] = field(default_factory=lambda: [64, 128, 256])
+    decoder_width: int = 256
+    decoder_depth: int = 2
+    param_width: int | None = None
+    param_depth: int = 2
+    activation: str = "relu"
+
+    loss: str = "w2"
+    lam: float = 1.0
+    opacity_weight: float | None = None
+    blur: float = 0.02
+    debias: bool = True
+    scaling: float = 0.5
+    sinkhorn_iters: int = 2
+    sinkhorn_final_iters: int = 10
+    theta_weight: float = 1.0
+    beta: float = 1e-3
+
+    lr: float = 1e-3
+    weight_decay: float = 0.01
+    warmup_steps: int = 100
+    min_lr_ratio: float = 0.0
+    batch_size: int = 1000
+    steps: int = 2000
+    samples: int | None = None
+    grad_clip: float = 0.0
+    seed: int = 0
+
+    log_scale_min: float = -8.0
+    log_scale_max: float = 0.0
+    opacity_logit_min: float = -5.0
+    opacity_logit_max: float = 10.0
+    dc_std: float = 1.0
+    higher_sh_std: float = 0.05
+    pool_paths: list[str] = field(default_factory=list)
+    pool_fraction: float = 0.0
+
+    val_size: int = 1000
+    val_seed: int = 1234
+    val_every: int = 200
+    val_blur: float = 0.01
+    val_lam: float = 0.01
+    ckpt_every: int = 200
+    keep_checkpoints: int = 2
+    log_every: int = 10
+    device: str = "auto"
+
+    def __post_init__(self) -> None:
+        if self.model not in ("sfvae", "param"):
+            raise ValueError(f"model must be 'sfvae' or 'param', got {self.model!r}")
+        if self.loss not in ("w2", "chamfer", "none"):
+            raise ValueError(f"loss must be 'w2', 'chamfer' or 'none', got {self.loss!r}")
+        if self.model == "sfvae" and self.loss == "none":
+            raise ValueError("the SF-VAE needs a field loss ('w2' or 'chamfer')")
+        if self.model == "param" and self.loss == "none" and self.theta_weight <= 0:
+            raise ValueError("ParamVAE with loss='none' needs theta_weight > 0")
+        self.encoder_widths = [int(w) for w in self.encoder_widths]
+        self.pool_paths = [str(p) for p in self.pool_paths]
+
+    @property
+    def total_steps(self) -> int:
+        return math.ceil(self.samples / self.batch_size) if self.samples else self.steps
+
+    def distribution(self) -> GaussianDistribution:
+        return GaussianDistribution((self.log_scale_min, self.log_scale_max),
+                                    (self.opacity_logit_min, self.opacity_logit_max),
+                                    self.dc_std, self.higher_sh_std)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> TrainConfig:
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f"unknown TrainConfig fields: {', '.join(unknown)}")
+        return cls(**d)
+
+    @classmethod
+    def from_json(cls, path: str | Path) -> TrainConfig:
+        return cls.from_dict(json.loads(Path(path).read_text()))
+
+    def save(self, path: str | Path) -> None:
+        with atomic_write(path, "w") as f:
+            json.dump(self.to_dict(), f, indent=2)
+
+    def build_model(self) -> SFVAE | ParamVAE:
+        """A freshly initialised model for this config (initialisation uses the global torch RNG)."""
+        if self.model == "sfvae":
+            return SFVAE(self.latent_dim, self.n_points, self.encoder_widths, self.decoder_width,
+                         self.decoder_depth, self.sh_degree, self.activation)
+        return ParamVAE(self.sh_degree, self.latent_dim, self.param_width, self.param_depth, self.activation)
+
+    def field_loss(self) -> ReconLoss | None:
+        if self.loss == "none":
+            return None
+        if self.loss == "chamfer":
+            return make_loss("chamfer", lam=self.lam, opacity_weight=self.opacity_weight)
+        return make_loss("w2", lam=self.lam, opacity_weight=self.opacity_weight, blur=self.blur,
+                         debias=self.debias, scaling=self.scaling, iters_per_stage=self.sinkhorn_iters,
+                         final_iters=self.sinkhorn_final_iters)
+
+
+def lr_at(config: TrainConfig, step: int) -> float:
+    """Learning rate for optimisation step ``step`` (0-based): linear warm-up, then cosine decay."""
+    total = config.total_steps
+    if step < config.warmup_steps:
+        return config.lr * (step + 1) / config.warmup_steps
+    progress = (step - config.warmup_steps) / max(1, total - config.warmup_steps)
+    cos = 0.5 * (1 + math.cos(math.pi * min(1.0, progress)))
+    return config.lr * (config.min_lr_ratio + (1 - config.min_lr_ratio) * cos)
+
+
+def _device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
+
+
+# ------------------------------------------------------------------------------------------ batches
+def _field_cloud(splats: Splats, n_points: int) -> Tensor:
+    """(N, P, 7) float32 cloud; sampled in float64 so thin splats keep their colours, then cast."""
+    from ..field import sample
+
+    return sample(splats, n_points=n_points).cloud().float()
+
+
+def _zero_centred(splats: Splats) -> Splats:
+    return Splats(torch.zeros_like(splats.means), splats.quats, splats.log_scales, splats.opacity_logits,
+                  splats.sh)
+
+
+def batch_losses(model: SFVAE | ParamVAE, splats: Splats, config: TrainConfig,
+                 field_loss: ReconLoss | None, device: torch.device) -> dict[str, Tensor]:
+    """Loss terms of one batch (means over the batch); ``"loss"`` is the total to minimise.
+
+    SF-VAE: field loss between the decoded and the sampled cloud. ParamVAE: ``theta_weight`` * MSE on
+    its representation plus (unless ``loss == "none"``) the same field loss, with the decoded Gaussians
+    sampled into a field differentiably.
+    """
+    out: dict[str, Tensor] = {}
+    if isinstance(model, SFVAE):
+        with torch.no_grad():
+            cloud = _field_cloud(splats, model.n_points).to(device)
+        recon, mu, logvar = model(cloud)
+        out["recon"] = field_loss(recon, cloud).mean()  # type: ignore[misc]
+        total = out["recon"]
+    else:
+        rep, _ = model.represent(splats)
+        rep = rep.to(device)
+        pred, mu, logvar = model(rep)
+        out["theta"] = theta_mse(pred, rep).mean()
+        total = config.theta_weight * out["theta"]
+        if field_loss is not None:
+            n = len(rep)
+            zeros = torch.zeros(n, device=device)
+            decoded = model.to_splats(pred, torch.zeros(n, 3, device=device), zeros)
+            with torch.no_grad():
+                target = _field_cloud(_zero_centred(splats), config.n_points).to(device)
+            out["recon"] = field_loss(_field_cloud(decoded, config.n_points), target).mean()
+            total = total + out["recon"]
+    out["kl"] = kl_divergence(mu, logvar).mean()
+    out["loss"] = total + config.beta * out["kl"]
+    return out
+
+
+# ------------------------------------------------------------------------------------------ evaluation
+def gaussian_errors(pred: Splats, target: Splats) -> dict[str, float]:
+    """Parameter errors of reconstructed Gaussians, invariant to the equivalent parameterisations.
+
+    Returns: ``log_scale_mae`` (sorted log-scales), ``cov_rel_err`` (mean relative Frobenius error of the
+    covariance), ``opacity_mae``, ``rgb_mae`` (DC colour), ``sh_rest_rmse`` (bands >= 1, if any).
+    """
+    ls_p = pred.log_scales.sort(-1, descending=True).values
+    ls_t = target.log_scales.sort(-1, descending=True).values
+    cp, ct = pred.covariances.double(), target.covariances.double()
+    cov_err = (cp - ct).flatten(1).norm(dim=1) / ct.flatten(1).norm(dim=1).clamp_min(1e-300)
+    errors = {
+        "log_scale_mae": float((ls_p - ls_t).abs().mean()),
+        "cov_rel_err": float(cov_err.mean()),
+        "opacity_mae": float((pred.opacities - target.opacities).abs().mean()),
+        "rgb_mae": float((sh_to_rgb(pred.sh[:, 0]) - sh_to_rgb(target.sh[:, 0])).abs().mean()),
+    }
+    deg = min(pred.sh_degree, target.sh_degree)
+    if deg > 0:
+        k = (deg + 1) ** 2
+        errors["sh_rest_rmse"] = float((pred.sh[:, 1:k] - target.sh[:, 1:k]).pow(2).mean().sqrt())
+    return errors
+
+
+@torch.no_grad()
+def evaluate(model: SFVAE | ParamVAE, splats: Splats, config: TrainConfig, device: torch.device,
+             chunk: int = 1000) -> dict[str, float]:
+    """Validation metrics of ``model`` (eval mode, z = mu) on ``splats``.
+
+    Returns the training loss terms (``recon``, ``theta``, ``kl``, ``loss``), ``w2`` (Sinkhorn W2
+    between decoded and sampled clouds with ``val_blur`` / ``val_lam``, like the paper code's evaluation
+    metric) and :func:`gaussian_errors` of the decoded Gaussians (SF-VAE: inverted from the decoded field).
+    """
+    from ..field import Field, invert, sample
+
+    was_training = model.training
+    model.eval()
+    field_loss = config.field_loss()
+    sums: dict[str, float] = {}
+    preds = []
+    for start in range(0, len(splats), chunk):
+        part = splats[start:start + chunk]
+        target_field = sample(part, n_points=config.n_points)  # float64
+        target = target_field.cloud().float().to(device)
+        terms: dict[str, Tensor] = {}
+        if isinstance(model, SFVAE):
+            recon, mu, logvar = model(target)
+            decoded = invert(Field.from_cloud(recon.cpu().double(), target_field.centers,
+                                              target_field.log_size, part.sh_degree))
+            terms["recon"] = field_loss(recon, target)  # type: ignore[misc]
+            total = terms["recon"]
+        else:
+            rep, log_size = model.represent(part)
+            pred, mu, logvar = model(rep.to(device))
+            decoded = model.to_splats(pred.cpu(), part.means, log_size)
+            recon = sample(decoded, n_points=config.n_points).cloud().float().to(device)
+            terms["theta"] = theta_mse(pred, rep.to(device))
+            total = config.theta_weight * terms["theta"]
+            if field_loss is not None:
+                terms["recon"] = field_loss(recon, target)
+                total = total + terms["recon"]
+        terms["kl"] = kl_divergence(mu, logvar)
+        terms["loss"] = total + config.beta * terms["kl"]
+        terms["w2"] = sinkhorn_w2(recon, target, lam=config.val_lam, blur=config.val_blur, scaling=0.7,
+                                  iters_per_stage=3, final_iters=50, debias=False)
+        for k, v in terms.items():
+            sums[k] = sums.get(k, 0.0) + float(v.sum())
+        preds.append(decoded)
+    model.train(was_training)
+    metrics = {k: v / len(splats) for k, v in sums.items()}
+    metrics.update(gaussian_errors(Splats.concat(preds), splats))
+    return metrics
+
+
+# ------------------------------------------------------------------------------------------ checkpoints
+def save_model(model: SFVAE | ParamVAE, path: str | Path, step: int, extra: dict | None = None) -> None:
+    """Write weights and config as one self-contained safetensors file (atomic)."""
+    meta = {"config": model.config, "step": step, **(extra or {})}
+    tensors = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    data = st_save(tensors, metadata={META_KEY: json.dumps(meta)})
+    with atomic_write(path) as f:
+        f.write(data)
+
+
+def load_model(path: str | Path, device: str | torch.device = "cpu") -> tuple[SFVAE | ParamVAE, dict]:
+    """Read a model file written by :func:`save_model` -> (model in eval mode, metadata)."""
+    from safetensors import safe_open
+
+    path = Path(path)
+    with safe_open(str(path), framework="pt") as f:
+        raw = (f.metadata() or {}).get(META_KEY)
+    if raw is None:
+        raise ValueError(f"{path} is not a splatfield VAE model file (no '{META_KEY}' metadata)")
+    meta = json.loads(raw)
+    model = model_from_config(meta["config"])
+    model.load_state_dict(st_load(path.read_bytes()))
+    return model.to(device).eval(), meta
+
+
+def _optimizer_tensors(opt: torch.optim.Optimizer) -> tuple[dict[str, Tensor], dict]:
+    sd = opt.state_dict()
+    tensors, scalars = {}, {}
+    for idx, st in sd["state"].items():
+        for k, v in st.items():
+            if isinstance(v, Tensor):
+                tensors[f"opt.{idx}.{k}"] = v.detach().cpu().contiguous()
+            else:
+                scalars[f"{idx}.{k}"] = v
+    return tensors, {"param_groups": sd["param_groups"], "scalars": scalars}
+
+
+def _restore_optimizer(opt: torch.optim.Optimizer, tensors: dict[str, Tensor], meta: dict,
+                       device: torch.device) -> None:
+    state: dict[int, dict[str, Any]] = {}
+    for key, v in tensors.items():
+        if key.startswith("opt."):
+            _, idx, name = key.split(".", 2)
+            # Adam's step counter stays on the CPU; moments live with the parameters.
+            state.setdefault(int(idx), {})[name] = v if name == "step" else v.to(device)
+    for key, v in meta["scalars"].items():
+        idx, name = key.split(".", 1)
+        state.setdefault(int(idx), {})[name] = v
+    opt.load_state_dict({"state": state, "param_groups": meta["param_groups"]})
+
+
+def _save_checkpoint(out_dir: Path, model: SFVAE | ParamVAE, opt: torch.optim.Optimizer, stream: SplatStream,
+                     step: int, keep: int) -> None:
+    ckpt = out_dir / "checkpoints" / f"step-{step:07d}"
+    ckpt.mkdir(parents=True, exist_ok=True)
+    save_model(model, ckpt / MODEL_FILE, step)
+    tensors, opt_meta = _optimizer_tensors(opt)
+    tensors["rng.data"] = stream.state()
+    tensors["rng.torch"] = torch.get_rng_state()
+    if torch.cuda.is_available():
+        tensors["rng.cuda"] = torch.cuda.get_rng_state()
+    data = st_save(tensors, metadata={META_KEY: json.dumps({"step": step, "optimizer": opt_meta})})
+    with atomic_write(ckpt / STATE_FILE) as f:
+        f.write(data)
+    # The pointer is replaced last: a crash mid-checkpoint leaves the previous checkpoint in charge.
+    with atomic_write(out_dir / "latest.json", "w") as f:
+        json.dump({"step": step, "dir": str(ckpt.relative_to(out_dir))}, f)
+    old = sorted((out_dir / "checkpoints").glob("step-*"))[:-keep] if keep > 0 else []
+    for d in old:
+        if d != ckpt:
+            shutil.rmtree(d, ignore_errors=True)
+
+
+def _load_checkpoint(out_dir: Path, model: SFVAE | ParamVAE, opt: torch.optim.Optimizer, stream: SplatStream,
+                     device: torch.device) -> int:
+    latest = json.loads((out_dir / "latest.json").read_text())
+    ckpt = out_dir / latest["dir"]
+    model.load_state_dict(st_load((ckpt / MODEL_FILE).read_bytes()))
+    raw = (ckpt / STATE_FILE).read_bytes()
+    tensors = st_load(raw)
+    from safetensors import safe_open
+
+    with safe_open(str(ckpt / STATE_FILE), framework="pt") as f:
+        meta = json.loads(f.metadata()[META_KEY])
+    _restore_optimizer(opt, tensors, meta["optimizer"], device)
+    stream.set_state(tensors["rng.data"])
+    torch.set_rng_state(tensors["rng.torch"])
+    if "rng.cuda" in tensors and torch.cuda.is_available():
+        torch.cuda.set_rng_state(tensors["rng.cuda"])
+    return int(meta["step"])
+
+
+# ------------------------------------------------------------------------------------------ logs
+class _CsvLog:
+    """Append-only CSV whose rows after a resumed step are dropped (they will be produced again)."""
+
+    def __init__(self, path: Path, keep_until_step: int | None) -> None:
+        self.path = path
+        self.fields: list[str] | None = None
+        if keep_until_step is not None and path.exists():
+            with path.open(newline="") as f:
+                rows = list(csv.DictReader(f))
+            rows = [r for r in rows if int(r["step"]) <= keep_until_step]
+            self.fields = list(rows[0].keys()) if rows else None
+            with atomic_write(path, "w", newline="") as f:
+                if self.fields:
+                    w = csv.DictWriter(f, fieldnames=self.fields)
+                    w.writeheader()
+                    w.writerows(rows)
+        elif path.exists():
+            path.unlink()
+
+    def write(self, row: dict[str, float | int]) -> None:
+        new = self.fields is None
+        if new:
+            self.fields = list(row)
+        with self.path.open("a", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=self.fields, extrasaction="ignore")
+            if new:
+                w.writeheader()
+            w.writerow(row)
+
+
+def _load_pool(paths: list[str]) -> Splats | None:
+    if not paths:
+        return None
+    from ..io import load
+
+    return Splats.concat([load(p).to("cpu", torch.float32) for p in paths])
+
+
+# ------------------------------------------------------------------------------------------ train
+def train(config: TrainConfig, out_dir: str | Path, resume: bool = True, progress: bool = True,
+          stop_after: int | None = None) -> Path:
+    """Train a VAE as ``config`` says, writing logs and checkpoints into ``out_dir``.
+
+    Args:
+        config: the run.
+        out_dir: created if missing. With ``resume`` and a checkpoint there, training continues from it
+            (same schedule, same data stream); the saved config must match except for runtime fields.
+            Without ``resume`` an existing run there is overwritten.
+        progress: show a rich progress bar.
+        stop_after: stop after this step with a checkpoint, as if interrupted (time-sliced runs).
+
+    Returns:
+        Path of the final model file (``out_dir/model.safetensors``), or of the newest checkpoint's model
+        file when stopped early. Ctrl-C also writes a checkpoint before re-raising.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    device = _device(config.device)
+    total = config.total_steps
+    resuming = resume and (out_dir / "latest.json").exists()
+    if resuming:
+        saved = TrainConfig.from_json(out_dir / "config.json").to_dict()
+        mine = config.to_dict()
+        diff = sorted(k for k in mine if k not in _RUNTIME_FIELDS and mine[k] != saved.get(k))
+        if diff:
+            raise ValueError(f"cannot resume {out_dir}: config differs in {', '.join(diff)} "
+                             "(use resume=False to start over)")
+    elif (out_dir / "checkpoints").exists():
+        shutil.rmtree(out_dir / "checkpoints")
+        (out_dir / "latest.json").unlink(missing_ok=True)
+    config.save(out_dir / "config.json")
+
+    torch.manual_seed(config.seed)
+    model = config.build_model().to(device).train()
+    opt = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    stream = SplatStream(config.batch_size, config.sh_degree, config.seed + 1, config.distribution(),
+                         _load_pool(config.pool_paths), config.pool_fraction)
+    step = _load_checkpoint(out_dir, model, opt, stream, device) if resuming else 0
+    val_set = validation_splats(config.val_size, config.sh_degree, config.val_seed, config.distribution())
+    log = _CsvLog(out_dir / "log.csv", step if resuming else None)
+    val_log = _CsvLog(out_dir / "val.csv", step if resuming else None)
+    field_loss = config.field_loss()
+    end = total if stop_after is None else min(total, stop_after)
+
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    bar = Progress(TextColumn("[bold]vae train"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                   TextColumn("{task.fields[info]}"), TimeElapsedColumn(), TimeRemainingColumn(),
+                   disable=not progress)
+    t0 = time.perf_counter()
+    try:
+        with bar:
+            task = bar.add_task("train", total=total, completed=step, info="")
+            while step < end:
+                lr = lr_at(config, step)
+                for group in opt.param_groups:
+                    group["lr"] = lr
+                terms = batch_losses(model, next(stream).to(device), config, field_loss, device)
+                opt.zero_grad(set_to_none=True)
+                terms["loss"].backward()
+                if config.grad_clip > 0:
+                    torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip)
+                opt.step()
+                step += 1
+                values = {k: float(v.detach()) for k, v in terms.items()}
+                if step % config.log_every == 0 or step == end:
+                    elapsed = time.perf_counter() - t0
+                    log.write({"step": step, "lr": lr, **values, "elapsed_s": round(elapsed, 3)})
+                bar.update(task, completed=step, info=f"loss {values['loss']:.4g}")
+                if step % config.val_every == 0 or step == total:
+                    metrics = evaluate(model, val_set, config, device, chunk=config.batch_size)
+                    val_log.write({"step": step, **metrics})
+                if step % config.ckpt_every == 0 or step == end:
+                    _save_checkpoint(out_dir, model, opt, stream, step, config.keep_checkpoints)
+    except KeyboardInterrupt:
+        _save_checkpoint(out_dir, model, opt, stream, step, config.keep_checkpoints)
+        raise
+    if step < total:
+        latest = json.loads((out_dir / "latest.json").read_text())
+        return out_dir / latest["dir"] / MODEL_FILE
+    save_model(model, out_dir / MODEL_FILE, step, {"train_config": config.to_dict()})
+    return out_dir / MODEL_FILE
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python -m splatfield.vae.train CONFIG.json OUT_DIR [--no-resume]``."""
+    import argparse
+
+    p = argparse.ArgumentParser(prog="python -m splatfield.vae.train", description=main.__doc__)
+    p.add_argument("config", help="TrainConfig as JSON (fields not given keep their defaults)")
+    p.add_argument("out_dir")
+    p.add_argument("--no-resume", action="store_true")
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--stop-after", type=int, default=None)
+    a = p.parse_args(argv)
+    path = train(TrainConfig.from_json(a.config), a.out_dir, resume=not a.no_resume,
+                 progress=not a.no_progress, stop_after=a.stop_after)
+    print(path)
+
+
+if __name__ == "__main__":
+    main()

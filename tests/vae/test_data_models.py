@@ -1,0 +1,136 @@
+"""Training data generator and the two models: shapes, distributions, configs, representations."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from splatfield.splats import Splats
+from splatfield.vae.data import GaussianDistribution, SplatStream, random_training_splats, validation_splats
+from splatfield.vae.models import (
+    SFVAE,
+    ParamVAE,
+    canonical_rotation,
+    count_parameters,
+    default_sfvae_params,
+    model_from_config,
+)
+
+
+def test_random_training_splats_distribution():
+    s = random_training_splats(4000, 2, torch.Generator().manual_seed(0))
+    assert len(s) == 4000 and s.sh.shape == (4000, 9, 3)
+    assert torch.all(s.means == 0)
+    assert torch.allclose(s.quats.norm(dim=-1), torch.ones(4000), atol=1e-5)
+    assert s.log_scales.min() >= -8 and s.log_scales.max() <= 0
+    assert s.opacity_logits.min() >= -5 and s.opacity_logits.max() <= 10
+    assert abs(float(s.sh[:, 0].std()) - 1.0) < 0.05
+    assert abs(float(s.sh[:, 1:].std()) - 0.05) < 0.005
+    # uniform over SO(3): the rotated x axis has zero mean and isotropic second moment
+    ax = s.rotations[:, :, 0]
+    assert ax.mean(0).abs().max() < 0.05
+    assert torch.allclose(ax.T @ ax / 4000, torch.eye(3) / 3, atol=0.03)
+
+
+def test_custom_distribution_and_pool():
+    dist = GaussianDistribution(log_scale_range=(-3.0, -2.0), opacity_logit_range=(0.0, 1.0))
+    pool = Splats(torch.ones(5, 3), torch.tensor([[2.0, 0, 0, 0]]).repeat(5, 1), torch.full((5, 3), -1.0),
+                  torch.tensor([float("inf")] * 5), torch.zeros(5, 1, 3))
+    s = random_training_splats(100, 1, torch.Generator().manual_seed(0), dist, pool, pool_fraction=0.3)
+    from_pool = (s.log_scales == -1.0).all(1)
+    assert int(from_pool.sum()) == 30
+    assert torch.all(s.means == 0) and torch.isfinite(s.opacity_logits).all()
+    synth = s[~from_pool]
+    assert synth.log_scales.min() >= -3 and synth.log_scales.max() <= -2
+    assert s.sh.shape[1] == 4
+
+
+def test_stream_is_fresh_deterministic_and_resumable():
+    a = SplatStream(8, 0, seed=3)
+    b = SplatStream(8, 0, seed=3)
+    first, second = next(a), next(a)
+    assert not torch.equal(first.quats, second.quats)
+    assert next(b) == first
+    state = b.state()
+    nxt = next(b)
+    c = SplatStream(8, 0, seed=99)
+    c.set_state(state)
+    assert next(c) == nxt == second
+    assert validation_splats(16, 1, seed=5) == validation_splats(16, 1, seed=5)
+
+
+def tiny_sfvae(**kw) -> SFVAE:
+    args = dict(latent_dim=8, n_points=96, encoder_widths=(16, 32), decoder_width=32, decoder_depth=2)
+    args.update(kw)
+    return SFVAE(**args)
+
+
+def test_sfvae_shapes_and_modes():
+    m = tiny_sfvae()
+    x = torch.randn(5, 96, 7)
+    mu, logvar = m.encode(x)
+    assert mu.shape == logvar.shape == (5, 8)
+    assert logvar.min() >= -6 and logvar.max() <= 3
+    out, mu2, _ = m(x)
+    assert out.shape == (5, 96, 7)
+    m.eval()
+    assert torch.equal(m(x)[0], m.decode(m.encode(x)[0]))  # eval mode decodes the mean
+    # permutation invariance of the PointNet encoder
+    assert torch.allclose(m.encode(x[:, torch.randperm(96)])[0], m.encode(x)[0], atol=1e-5)
+
+
+def test_config_round_trip():
+    for m in (tiny_sfvae(sh_degree=3, activation="silu"), ParamVAE(sh_degree=3, latent_dim=8, hidden_width=40)):
+        cfg = json.loads(json.dumps(m.config))
+        m2 = model_from_config(cfg)
+        assert type(m2) is type(m) and m2.config == m.config
+        m2.load_state_dict(m.state_dict())
+        m.eval(), m2.eval()
+        x = torch.randn(3, 96, 7) if isinstance(m, SFVAE) else torch.randn(3, m.n_features)
+        assert torch.equal(m(x)[0], m2(x)[0])
+
+
+def test_default_capacities_match():
+    sf = SFVAE()
+    assert count_parameters(sf) == default_sfvae_params()
+    for deg in (0, 3):
+        p = ParamVAE(sh_degree=deg)
+        assert abs(count_parameters(p) / count_parameters(sf) - 1) < 0.02
+        assert p.latent_dim == sf.latent_dim == 32
+
+
+def test_canonical_rotation_same_ellipsoid_and_unique():
+    g = torch.Generator().manual_seed(0)
+    s = random_training_splats(200, 0, g)
+    q, ls = canonical_rotation(s.quats, s.log_scales)
+    canon = Splats(s.means, q, ls, s.opacity_logits, s.sh)
+    assert torch.allclose(canon.covariances, s.covariances, atol=1e-5, rtol=1e-4)
+    assert torch.all(ls[:, :-1] >= ls[:, 1:])
+    # an equivalent parameterisation: permute axes and turn 180 degrees about a local axis
+    perm = torch.tensor([2, 0, 1])
+    rot = s.rotations[:, :, perm]
+    rot[:, :, 0] *= -1
+    rot[:, :, 1] *= -1
+    from splatfield.splats import rotmat_to_quat
+
+    q2, ls2 = canonical_rotation(-rotmat_to_quat(rot), s.log_scales[:, perm])
+    assert torch.allclose(ls2, ls) and torch.allclose(q2, q, atol=1e-5)
+
+
+def test_param_representation_round_trip():
+    s = random_training_splats(64, 3, torch.Generator().manual_seed(1))
+    s = Splats(torch.randn(64, 3), s.quats, s.log_scales, s.opacity_logits.clamp(-5, 9), s.sh)
+    for opacity in ("sigmoid", "logit"):
+        m = ParamVAE(sh_degree=3, latent_dim=8, hidden_width=32, opacity=opacity)
+        rep, log_size = m.represent(s)
+        assert rep.shape == (64, m.n_features) == (64, 56)
+        back = m.to_splats(rep, s.means, log_size)
+        assert torch.allclose(back.covariances, s.covariances, atol=1e-5, rtol=1e-4)
+        assert torch.allclose(back.opacity_logits, s.opacity_logits, atol=1e-3)
+        assert torch.equal(back.sh, s.sh) and torch.equal(back.means, s.means)
+    out, mu, logvar = m(rep)
+    assert out.shape == rep.shape and mu.shape == (64, 8)
+    with pytest.raises(ValueError):
+        ParamVAE(opacity="tanh")
