@@ -1,0 +1,123 @@
+"""Benchmark: ``invert(sample(s))`` against ``s`` on the shared scenes, SH degrees 0-3.
+
+Per scene, degree and field precision (float64, the default, and float32, what a float32 network sees):
+parameter agreement (covariance relative to the largest variance, sorted log-scales, SH, opacity
+logits, means) and, when the renderer exists, PSNR through ``compare_scenes(orig, inverted,
+orbit_cameras(orig, views, 640, 480))``; then the time of sample + invert per 100k Gaussians.
+
+Bars (docs/FIELD.md): PSNR >= 60 dB on every scene and degree (float64 fields); SH to ~1e-5.
+
+    .venv/bin/python benchmarks/bench_field.py [--views 8] [--no-render] [--json] [--scenes a.ply ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import time
+from pathlib import Path
+
+import torch
+
+import splatfield as sf
+from splatfield.field import invert, sample
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = Path(os.environ.get("SPLATFIELD_DATA", ROOT.parent / "shared" / "data")) / "scenes"
+
+
+def param_errors(a: sf.Splats, b: sf.Splats) -> dict:
+    """Max abs differences of b against a, computed in float64; opacity logits compared where finite."""
+    a, b = a.to(dtype=torch.float64), b.to(dtype=torch.float64)
+    size2 = (2 * a.log_scales.amax(-1)).exp()[:, None, None]
+    finite = torch.isfinite(a.opacity_logits) & torch.isfinite(b.opacity_logits)
+    return {
+        "means": float((a.means - b.means).abs().max()),
+        "cov_rel": float(((a.covariances - b.covariances).abs() / size2).max()),
+        "log_scales": float((a.log_scales.sort(-1, descending=True).values - b.log_scales).abs().max()),
+        "sh": float((a.sh - b.sh).abs().max()),
+        "opacity": float((a.opacities - b.opacities).abs().max()),
+        "opacity_logit": float((a.opacity_logits - b.opacity_logits)[finite].abs().max()),
+    }
+
+
+def psnr(a: sf.Splats, b: sf.Splats, views: int) -> float | None:
+    try:
+        from splatfield.compare import compare_scenes
+        from splatfield.render import render  # noqa: F401  (only checks that the renderer exists)
+    except ImportError:
+        return None
+    return compare_scenes(a, b, sf.orbit_cameras(a, views, 640, 480)).psnr
+
+
+def timing(n: int = 100_000, repeats: int = 1) -> dict:
+    s = sf.example.random_splats(n, 3, seed=0, log_scale_range=(-20.0, 0.0))
+    out = {}
+    for dtype in (torch.float64, torch.float32):
+        best_s = best_i = math.inf
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            f = sample(s, dtype=dtype)
+            t1 = time.perf_counter()
+            invert(f)
+            t2 = time.perf_counter()
+            best_s, best_i = min(best_s, t1 - t0), min(best_i, t2 - t1)
+        out[str(dtype).removeprefix("torch.")] = {"sample_s": best_s * 1e5 / n, "invert_s": best_i * 1e5 / n}
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenes", nargs="*", type=Path, default=None)
+    ap.add_argument("--views", type=int, default=8)
+    ap.add_argument("--no-render", action="store_true")
+    ap.add_argument("--timing-splats", type=int, default=100_000)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    paths = args.scenes if args.scenes is not None else sorted(DATA.glob("*"))
+    rows = []
+    for path in paths:
+        try:
+            scene = sf.load(path)
+        except Exception as e:  # noqa: BLE001 - readers for some formats may not exist yet
+            print(f"skipped {path.name}: {type(e).__name__}: {e}")
+            continue
+        cases = [(path.name, degree, scene.with_sh_degree(degree)) for degree in range(scene.sh_degree + 1)]
+        if scene.sh_degree > 0 and not scene.sh[:, 1:].any():
+            # flat scenes whose higher bands are all zero: also try real view dependence (std 0.05, about
+            # fruit_drops_sh3.ply's mean |coefficient|), the case where thin splats lose it in float32
+            g = torch.Generator().manual_seed(0)
+            sh = scene.sh.clone()
+            sh[:, 1:] = torch.randn(sh[:, 1:].shape, generator=g) * 0.05
+            cases.append((path.name + " +SH", scene.sh_degree, sf.Splats(
+                scene.means, scene.quats, scene.log_scales, scene.opacity_logits, sh)))
+        for name, degree, orig in cases:
+            for dtype in (torch.float64, torch.float32):
+                t0 = time.perf_counter()
+                back = invert(sample(orig, dtype=dtype), dtype=orig.dtype)
+                elapsed = time.perf_counter() - t0
+                row = {"scene": name, "n": len(orig), "degree": degree,
+                       "field": str(dtype).removeprefix("torch."), "seconds": elapsed,
+                       **param_errors(orig, back)}
+                row["psnr"] = None if args.no_render else psnr(orig, back, args.views)
+                rows.append(row)
+                if not args.json:
+                    print(json.dumps(row), flush=True)
+    result = {"rows": rows, "timing_per_100k": timing(args.timing_splats)}
+    if args.json:
+        print(json.dumps(result, indent=1))
+        return
+    print("\n| scene | N | SH | field | PSNR (dB) | max SH err | max cov err / size^2 | max log-scale err |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        p = "n/a" if r["psnr"] is None else f"{r['psnr']:.2f}"
+        print(f"| {r['scene']} | {r['n']} | {r['degree']} | {r['field']} | {p} | {r['sh']:.1e} | "
+              f"{r['cov_rel']:.1e} | {r['log_scales']:.1e} |")
+    for k, v in result["timing_per_100k"].items():
+        print(f"{k} field, per 100k Gaussians (SH 3): sample {v['sample_s']:.2f} s, invert {v['invert_s']:.2f} s")
+
+
+if __name__ == "__main__":
+    main()
