@@ -6,6 +6,7 @@ from . import sh
 from .camera import Camera, load_cameras, orbit_cameras, save_cameras
 from .errors import CameraFormatError, SplatfieldError, SplatFormatError, SplatValidationError
 from .io import load, save
+from .render import RenderOutput, render  # eager: binds `sf.render` to the function, not the subpackage
 from .splats import Splats
 
 __version__ = "0.1.0"
@@ -14,9 +15,6 @@ __version__ = "0.1.0"
 def __getattr__(name: str):  # heavy submodules load on first use
     import importlib
 
-    if name in ("render", "RenderOutput"):
-        mod = importlib.import_module(".render", __name__)
-        return getattr(mod, name)
     if name in ("metrics", "example", "field", "vae", "compare"):
         return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'splatfield' has no attribute {name!r}")

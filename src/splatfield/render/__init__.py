@@ -1,0 +1,15 @@
+"""Differentiable 3D Gaussian Splatting renderer (graphdeco-inria's rasteriser, gsplat's pixel convention).
+
+``render(splats, camera)`` runs a multi-threaded numba tile rasteriser on the CPU, or gsplat on CUDA.
+"""
+
+from __future__ import annotations
+
+from ._api import BACKENDS, RenderOutput, render
+from .projection import Projected, project_gaussians
+from .rasterize import RasterOutput, rasterize_gaussians
+
+__all__ = [
+    "BACKENDS", "Projected", "RasterOutput", "RenderOutput", "project_gaussians", "rasterize_gaussians", "render",
+]
+
