@@ -268,3 +268,6 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     return 0
 
+
+# sub-commands defined in their own modules register themselves on `app`
+from . import vae as _vae  # noqa: E402, F401

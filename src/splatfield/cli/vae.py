@@ -1,0 +1,188 @@
+"""Commands of the Gaussian-embedding codec: encode / decode / reconstruct, and `splatfield vae ...`."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from . import CamerasOption, SpzFrame, SpzFrameOption, _format_options, _load, _progress, app, console
+
+vae_app = typer.Typer(help="Train and evaluate Gaussian-embedding models (SF-VAE and the parametric baseline).",
+                      no_args_is_help=True)
+app.add_typer(vae_app, name="vae")
+
+ModelOption = Annotated[
+    str | None,
+    typer.Option("--model", help="Shipped name (sfvae-sh0, sfvae-sh3, param-sh0, param-sh3), model file or "
+                 "training folder; default: the shipped SF-VAE matching the scene's SH degree."),
+]
+
+
+def _default_model(sh_degree: int) -> str:
+    return "sfvae-sh0" if sh_degree == 0 else "sfvae-sh3"
+
+
+def _codec(model: str | None, sh_degree: int):
+    from .. import vae
+
+    return vae.load(model or _default_model(sh_degree))
+
+
+def _with_progress(label: str, fn, *args):
+    with _progress() as progress:
+        task = progress.add_task(label, total=None)
+
+        def update(done: int, total: int) -> None:
+            progress.update(task, completed=done, total=total)
+
+        return fn(*args, progress=update)
+
+
+@app.command()
+def encode(
+    src: Annotated[Path, typer.Argument(help="Input splat file.")],
+    dst: Annotated[Path, typer.Argument(help="Output latents (.npz: centers, log_size, z, sh_degree, model_id).")],
+    model: ModelOption = None,
+    spz_frame: SpzFrameOption = SpzFrame.rdf,
+) -> None:
+    """Encode every Gaussian of a scene into a latent vector.
+
+    Example: [bold]splatfield encode scene.ply scene.latents.npz --model sfvae-sh0[/bold]
+    """
+    splats = _load(src, spz_frame)
+    codec = _codec(model, splats.sh_degree)
+    latents = _with_progress("encoding", codec.encode, splats)
+    latents.save(dst)
+    console.print(f"wrote {dst}: {len(latents):,} latents of dimension {latents.z.shape[1]} ({codec.model_id})")
+
+
+@app.command()
+def decode(
+    src: Annotated[Path, typer.Argument(help="Latents written by `splatfield encode`.")],
+    dst: Annotated[Path, typer.Argument(help="Output splat file.")],
+    model: ModelOption = None,
+    spz_frame: SpzFrameOption = SpzFrame.rdf,
+) -> None:
+    """Decode latents back into Gaussians (with the model that encoded them).
+
+    Example: [bold]splatfield decode scene.latents.npz decoded.ply[/bold]
+    """
+    from .. import save, vae
+
+    latents = vae.Latents.load(src)
+    name = model or latents.model_id.split("@")[0]
+    codec = vae.load(name)
+    splats = _with_progress("decoding", codec.decode, latents)
+    save(splats, dst, **_format_options(dst, spz_frame))
+    console.print(f"wrote {dst} ({len(splats):,} splats)")
+
+
+@app.command()
+def reconstruct(
+    src: Annotated[Path, typer.Argument(help="Input splat file.")],
+    dst: Annotated[Path, typer.Argument(help="Output splat file.")],
+    model: ModelOption = None,
+    spz_frame: SpzFrameOption = SpzFrame.rdf,
+) -> None:
+    """Encode and decode a scene (the codec's round trip), chunked in bounded memory.
+
+    Example: [bold]splatfield reconstruct scene.ply recon.ply && splatfield compare scene.ply recon.ply[/bold]
+    """
+    from .. import save
+
+    splats = _load(src, spz_frame)
+    codec = _codec(model, splats.sh_degree)
+    out = _with_progress("reconstructing", codec.reconstruct, splats)
+    save(out, dst, **_format_options(dst, spz_frame))
+    console.print(f"wrote {dst} ({len(out):,} splats, {codec.model_id})")
+
+
+def _parse_value(text: str):
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+@vae_app.command("train")
+def train_cmd(
+    out: Annotated[Path, typer.Option("--out", help="Run folder: config.json, log.csv, val.csv, checkpoints.")],
+    config: Annotated[Path | None, typer.Option(help="TrainConfig JSON; options below override it.")] = None,
+    model: Annotated[str | None, typer.Option(help="sfvae or param.")] = None,
+    sh_degree: Annotated[int | None, typer.Option(help="SH degree of the training Gaussians.")] = None,
+    loss: Annotated[str | None, typer.Option(help="w2, chamfer or none (param on theta only).")] = None,
+    steps: Annotated[int | None, typer.Option(help="Optimiser steps.")] = None,
+    batch_size: Annotated[int | None, typer.Option(help="Gaussians per step.")] = None,
+    lr: Annotated[float | None, typer.Option(help="Peak learning rate (AdamW, cosine schedule).")] = None,
+    beta: Annotated[float | None, typer.Option(help="KL weight.")] = None,
+    seed: Annotated[int | None, typer.Option(help="Seed: same seed, same run.")] = None,
+    device: Annotated[str | None, typer.Option(help="auto, cpu or cuda.")] = None,
+    set_: Annotated[list[str] | None, typer.Option("--set", help="Any other TrainConfig field, KEY=VALUE (JSON).")]
+    = None,
+    resume: Annotated[bool, typer.Option(help="Continue the run in --out if it has a checkpoint.")] = True,
+    stop_after: Annotated[int | None, typer.Option(help="Stop (with a checkpoint) after this step.")] = None,
+) -> None:
+    """Train an SF-VAE or parametric VAE on random Gaussians; resumable, deterministic under a seed.
+
+    Example: [bold]splatfield vae train --out runs/sf0 --model sfvae --sh-degree 0 --loss chamfer --steps 3000[/bold]
+    """
+    from ..vae.train import TrainConfig, train
+
+    fields = json.loads(config.read_text()) if config is not None else {}
+    given = {"model": model, "sh_degree": sh_degree, "loss": loss, "steps": steps, "batch_size": batch_size,
+             "lr": lr, "beta": beta, "seed": seed, "device": device}
+    fields.update({k: v for k, v in given.items() if v is not None})
+    for item in set_ or []:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise typer.BadParameter(f"--set expects KEY=VALUE, got {item!r}")
+        fields[key.strip().replace("-", "_")] = _parse_value(value)
+    try:
+        cfg = TrainConfig.from_dict(fields)
+    except (TypeError, ValueError) as e:
+        raise typer.BadParameter(str(e)) from None
+    path = train(cfg, out, resume=resume, progress=console.is_terminal, stop_after=stop_after)
+    console.print(f"model: {path}")
+
+
+@vae_app.command("eval")
+def eval_cmd(
+    scenes: Annotated[list[Path], typer.Argument(help="Scenes to evaluate (zero-shot).")],
+    model: Annotated[list[str] | None, typer.Option("--model", help="Models to compare (repeatable); default: "
+                     "the shipped SF-VAE and parametric model of each scene's SH degree.")] = None,
+    views: Annotated[int, typer.Option(help="Orbit views per scene (as `compare`).")] = 8,
+    width: Annotated[int, typer.Option(help="Render width.")] = 640,
+    height: Annotated[int, typer.Option(help="Render height.")] = 480,
+    cameras: CamerasOption = None,
+    field_samples: Annotated[int, typer.Option(help="Gaussians per scene for the field W2 (random subset).")] = 2000,
+    out: Annotated[Path | None, typer.Option(help="Write report.md and figures here.")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the results as JSON.")] = False,
+    spz_frame: SpzFrameOption = SpzFrame.rdf,
+) -> None:
+    """Zero-shot evaluation: per-Gaussian field W2 and scene PSNR / SSIM / LPIPS, models side by side.
+
+    Example: [bold]splatfield vae eval biker.compressed.ply --out reports/biker --json[/bold]
+    """
+    from ..vae.report import evaluate_scenes
+
+    results = evaluate_scenes(
+        [(p, _load(p, spz_frame)) for p in scenes], models=model, views=views, width=width, height=height,
+        cameras_path=cameras, field_samples=field_samples, out_dir=out, console=console)
+    if as_json:
+        print(json.dumps(results, indent=1))
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title="zero-shot reconstruction")
+    for col in ("scene", "model", "field W2", "PSNR (dB)", "SSIM", "LPIPS", "s"):
+        table.add_column(col, justify="right")
+    for r in results["rows"]:
+        table.add_row(r["scene"], r["model"], f"{r['field_w2']:.4g}", f"{r['psnr']:.2f}", f"{r['ssim']:.4f}",
+                      f"{r['lpips']:.4f}", f"{r['seconds']:.0f}")
+    Console().print(table)
+    if out is not None:
+        console.print(f"report: {out / 'report.md'}")
