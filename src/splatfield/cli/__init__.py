@@ -270,4 +270,5 @@ def main(argv: list[str] | None = None) -> int:
 
 
 # sub-commands defined in their own modules register themselves on `app`
+from . import latent as _latent  # noqa: E402, F401
 from . import vae as _vae  # noqa: E402, F401

@@ -219,3 +219,21 @@ __all__ = [
     "DEFAULT_CHUNK", "Latents", "ParamVAE", "SFVAE", "SHIPPED_NAMES", "VAECodec", "available_models",
     "count_parameters", "load", "model_from_config",
 ]
+
+# latent-space studies and the latents dataset (imported last: they use Latents / VAECodec defined above)
+from .dataset import LatentDataset, save_latents  # noqa: E402
+from .latent_space import (  # noqa: E402
+    adjusted_rand_index,
+    generate,
+    interpolate,
+    kmeans,
+    reparameterisations,
+    robustness,
+    smoothness,
+    uniqueness,
+)
+
+__all__ += [
+    "LatentDataset", "adjusted_rand_index", "generate", "interpolate", "kmeans", "reparameterisations", "robustness",
+    "save_latents", "smoothness", "uniqueness",
+]
