@@ -3,22 +3,25 @@
 Per scene, degree and field precision (float64, the default, and float32, what a float32 network sees):
 parameter agreement (covariance relative to the largest variance, sorted log-scales, SH, opacity
 logits, means) and, when the renderer exists, PSNR through ``compare_scenes(orig, inverted,
-orbit_cameras(orig, views, 640, 480))``; then the time of sample + invert per 100k Gaussians.
+orbit_cameras(orig, views, 640, 480))``; then the time of sample and of invert per 100k Gaussians on real
+scenes (SH 3: ``tile_lod1_sh3.ply``, SH 0: ``biker.compressed.ply``), float64 and float32 fields.
 
 Bars (docs/FIELD.md): PSNR >= 60 dB on every scene and degree (float64 fields); SH to ~1e-5.
 
     .venv/bin/python benchmarks/bench_field.py [--views 8] [--no-render] [--json] [--scenes a.ply ...]
+    .venv/bin/python benchmarks/bench_field.py --timing-only [--timing-splats 20000] [--repeats 3]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
+import statistics
 import time
 from pathlib import Path
 
+import numba
 import torch
 
 import splatfield as sf
@@ -52,20 +55,49 @@ def psnr(a: sf.Splats, b: sf.Splats, views: int) -> float | None:
     return compare_scenes(a, b, sf.orbit_cameras(a, views, 640, 480)).psnr
 
 
-def timing(n: int = 100_000, repeats: int = 1) -> dict:
-    s = sf.example.random_splats(n, 3, seed=0, log_scale_range=(-20.0, 0.0))
-    out = {}
-    for dtype in (torch.float64, torch.float32):
-        best_s = best_i = math.inf
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            f = sample(s, dtype=dtype)
-            t1 = time.perf_counter()
-            invert(f)
-            t2 = time.perf_counter()
-            best_s, best_i = min(best_s, t1 - t0), min(best_i, t2 - t1)
-        out[str(dtype).removeprefix("torch.")] = {"sample_s": best_s * 1e5 / n, "invert_s": best_i * 1e5 / n}
-    return out
+# real scenes for the timing table: (file, SH degree timed); tile_lod1 is SH 3 throughout, biker SH 0
+TIMING_SCENES = (("tile_lod1_sh3.ply", 3), ("biker.compressed.ply", 0))
+
+
+def timing(n: int = 20_000, repeats: int = 3) -> list[dict]:
+    """Median seconds per 100k Gaussians of ``sample`` and ``invert``, per timing scene, degree and field dtype.
+
+    Wall-clock and process CPU time (all threads): on a loaded machine the wall time mostly measures the
+    wait for a core, the CPU time what the work costs. Up to ``n`` Gaussians of each scene (fewer if the
+    scene is smaller); the first call of each kind is a warm-up (numba compilation or cache load).
+    """
+    rows = []
+    for name, degree in TIMING_SCENES:
+        path = DATA / name
+        if not path.exists():
+            print(f"skipped {name}: not found in {DATA}")
+            continue
+        s = sf.load(path).with_sh_degree(degree)[:n]
+        for dtype in (torch.float64, torch.float32):
+            invert(sample(s[:64], dtype=dtype))
+            times: dict[str, list[float]] = {"sample_s": [], "sample_cpu_s": [], "invert_s": [], "invert_cpu_s": []}
+            for _ in range(repeats):
+                w0, c0 = time.perf_counter(), time.process_time()
+                f = sample(s, dtype=dtype)
+                w1, c1 = time.perf_counter(), time.process_time()
+                invert(f)
+                w2, c2 = time.perf_counter(), time.process_time()
+                for key, value in (("sample_s", w1 - w0), ("sample_cpu_s", c1 - c0), ("invert_s", w2 - w1),
+                                   ("invert_cpu_s", c2 - c1)):
+                    times[key].append(value)
+            rows.append({"scene": name, "degree": degree, "field": str(dtype).removeprefix("torch."), "n": len(s),
+                         **{key: statistics.median(v) * 1e5 / len(s) for key, v in times.items()}})
+    return rows
+
+
+def print_timing(rows: list[dict]) -> None:
+    print(f"\ntorch threads {torch.get_num_threads()}, numba threads {numba.get_num_threads()}; "
+          "seconds per 100k Gaussians (median; CPU = process time of all threads)")
+    print("\n| scene | SH | field | N timed | sample wall | sample CPU | invert wall | invert CPU |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['scene']} | {r['degree']} | {r['field']} | {r['n']} | {r['sample_s']:.3f} | "
+              f"{r['sample_cpu_s']:.3f} | {r['invert_s']:.3f} | {r['invert_cpu_s']:.3f} |")
 
 
 def main() -> None:
@@ -73,9 +105,18 @@ def main() -> None:
     ap.add_argument("--scenes", nargs="*", type=Path, default=None)
     ap.add_argument("--views", type=int, default=8)
     ap.add_argument("--no-render", action="store_true")
-    ap.add_argument("--timing-splats", type=int, default=100_000)
+    ap.add_argument("--timing-splats", type=int, default=20_000, help="Gaussians per scene timed")
+    ap.add_argument("--repeats", type=int, default=3, help="timed runs per case (median reported)")
+    ap.add_argument("--timing-only", action="store_true", help="only the timing table")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
+    if args.timing_only:
+        rows = timing(args.timing_splats, args.repeats)
+        if args.json:
+            print(json.dumps(rows, indent=1))
+        else:
+            print_timing(rows)
+        return
     paths = args.scenes if args.scenes is not None else sorted(DATA.glob("*"))
     rows = []
     for path in paths:
@@ -105,7 +146,7 @@ def main() -> None:
                 rows.append(row)
                 if not args.json:
                     print(json.dumps(row), flush=True)
-    result = {"rows": rows, "timing_per_100k": timing(args.timing_splats)}
+    result = {"rows": rows, "timing_per_100k": timing(args.timing_splats, args.repeats)}
     if args.json:
         print(json.dumps(result, indent=1))
         return
@@ -115,8 +156,7 @@ def main() -> None:
         p = "n/a" if r["psnr"] is None else f"{r['psnr']:.2f}"
         print(f"| {r['scene']} | {r['n']} | {r['degree']} | {r['field']} | {p} | {r['sh']:.1e} | "
               f"{r['cov_rel']:.1e} | {r['log_scales']:.1e} |")
-    for k, v in result["timing_per_100k"].items():
-        print(f"{k} field, per 100k Gaussians (SH 3): sample {v['sample_s']:.2f} s, invert {v['invert_s']:.2f} s")
+    print_timing(result["timing_per_100k"])
 
 
 if __name__ == "__main__":

@@ -317,3 +317,111 @@ def test_custom_template_2_design() -> None:
     r = invert(f, dtype=F64)
     assert _rel_cov_err(s, r) < 1e-12
     assert (r.sh - s.sh).abs().max() < 1e-6
+
+
+# ---------------------------------------------------------------------- kernels vs reference formulations
+def _reference_invert(field: Field, degree: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The torch formulation invert() had before its numba kernel: (rot (N,3,3), log_ext (N,3), sh (N,K,3)).
+
+    Batched eigh of the second moment, two sweeps of one-sided Jacobi rotations on the coordinates,
+    canonical axes, whitened directions and the ridge-regularised normal equations solved by LU.
+    """
+    x = field.points.to(F64)
+    p = x.shape[1]
+    rot = torch.linalg.eigh(x.transpose(-1, -2) @ x / p).eigenvectors
+    for _ in range(2):
+        for a, b in ((0, 1), (0, 2), (1, 2)):
+            y = x @ rot[..., [a, b]]
+            saa, sbb, sab = (y[..., 0] ** 2).sum(-1), (y[..., 1] ** 2).sum(-1), (y[..., 0] * y[..., 1]).sum(-1)
+            theta = 0.5 * torch.atan2(2 * sab, saa - sbb)
+            c, s = torch.cos(theta)[:, None], torch.sin(theta)[:, None]
+            ca, cb = rot[..., a], rot[..., b]
+            rot = rot.clone()
+            rot[..., a], rot[..., b] = c * ca + s * cb, c * cb - s * ca
+    ext2 = 3 * ((x @ rot) ** 2).mean(1)
+    order = ext2.argsort(-1, descending=True)
+    ext2, rot = ext2.gather(-1, order), rot.gather(-1, order[:, None, :].expand_as(rot))
+    first_two = rot[..., :2]
+    sign = torch.where(first_two.gather(-2, first_two.abs().argmax(-2, keepdim=True)) < 0, -1.0, 1.0).to(F64)
+    first_two = first_two * sign
+    rot = torch.cat([first_two, torch.linalg.cross(first_two[..., 0], first_two[..., 1], dim=-1)[..., None]], -1)
+    ext = ext2.clamp_min(torch.finfo(F64).tiny).sqrt()
+    clamped = ext.clamp_min(thin_floor(field.dtype) * ext[:, :1])
+    dirs = torch.nn.functional.normalize(((x @ rot) / clamped[:, None, :]) @ rot.transpose(-1, -2), dim=-1)
+    basis = sh_basis(degree, dirs)
+    ridge = torch.full((basis.shape[-1],), 1e-8 * p, dtype=F64)
+    ridge[0] = 0.0
+    gram = basis.transpose(-1, -2) @ basis + torch.diag(ridge)
+    sh = torch.linalg.solve(gram, basis.transpose(-1, -2) @ (field.colors.to(F64) - 0.5))
+    return rot, ext.log(), sh
+
+
+def _mixed_splats(n: int, degree: int, seed: int) -> Splats:
+    """Random, flat (e^-18, e^-25), needle and sub-floor splats together."""
+    s = random_splats(n, degree, seed=seed, log_scale_range=(-25.0, 0.0)).to(dtype=F64)
+    parts = [s] + [_flat_splats(n, r, degree, seed=seed + i) for i, r in enumerate((-18.0, -25.0, -40.0))]
+    needle = _flat_splats(n, -22.0, degree, seed=seed + 9)
+    needle.log_scales[:] = torch.tensor([0.0, -19.0, -22.0], dtype=F64)
+    return Splats.concat(parts + [needle])
+
+
+@pytest.mark.parametrize("field_dtype", [F64, torch.float32])
+@pytest.mark.parametrize("degree", [0, 1, 2, 3])
+def test_sample_kernel_equals_torch_formulation(degree: int, field_dtype: torch.dtype) -> None:
+    s = _mixed_splats(60, degree, seed=20 + degree)
+    fast = sample(s, dtype=field_dtype)
+    ref = sample(Splats(s.means, s.quats, s.log_scales, s.opacity_logits, s.sh.clone().requires_grad_(True)),
+                 dtype=field_dtype)  # a gradient is needed: the differentiable torch path
+    assert ref.colors.requires_grad and not fast.colors.requires_grad
+    tol = 1e-14 if field_dtype == F64 else 1e-7  # float32: at most one rounding step apart
+    assert (fast.points - ref.points).abs().max() <= tol
+    assert (fast.colors - ref.colors.detach()).abs().max() <= tol * 4
+    for name in ("opacity", "centers", "log_size"):
+        assert torch.equal(getattr(fast, name), getattr(ref, name).detach())
+
+
+def test_sample_is_differentiable() -> None:
+    s = random_splats(30, 2, seed=24).to(dtype=F64)
+    quats, log_scales, sh = (t.clone().requires_grad_(True) for t in (s.quats, s.log_scales, s.sh))
+    f = sample(Splats(s.means, quats, log_scales, s.opacity_logits, sh))
+    (f.points.square().sum() + f.colors.sum()).backward()
+    assert all(t.grad is not None and torch.isfinite(t.grad).all() for t in (quats, log_scales, sh))
+    assert sh.grad.abs().sum() > 0 and log_scales.grad.abs().sum() > 0
+
+
+@pytest.mark.parametrize("field_dtype", [F64, torch.float32])
+@pytest.mark.parametrize("degree", [0, 1, 2, 3])
+def test_invert_kernel_equals_reference_formulation(degree: int, field_dtype: torch.dtype) -> None:
+    n = 60
+    s = _mixed_splats(n, degree, seed=30 + degree)
+    sub_floor = torch.arange(5 * n) // n == 3  # the e^-40 group: thin axis and its colours at rounding noise
+    exact = sample(s, dtype=field_dtype)
+    # a decoded cloud: perturbed and in another point order (axes no longer tie; strided like from_cloud's)
+    g = torch.Generator().manual_seed(degree)
+    cloud = exact.cloud()
+    cloud = (cloud + 1e-3 * torch.randn(cloud.shape, generator=g, dtype=F64).to(field_dtype))[:, torch.randperm(144)]
+    decoded = Field.from_cloud(cloud, exact.centers, exact.log_size, degree)
+    assert not decoded.points.is_contiguous()
+    for f in (exact, decoded):
+        r = invert(f, dtype=F64)
+        rot, log_ext, sh = _reference_invert(f, degree)
+        ref = Splats(f.centers.to(F64), rotmat_to_quat(rot), log_ext + f.log_size.to(F64)[:, None],
+                     r.opacity_logits, sh)
+        assert _rel_cov_err(ref, r) < 1e-12
+        # log-scales where the points resolve them (the e^-40 axes come back at noise level, ~e^-37.5)
+        resolved = log_ext > -30.0
+        assert (r.log_scales - ref.log_scales)[resolved].abs().max() < 1e-6
+        # thin splats amplify rounding into directions (7e-6 at e^-25), so both fits agree to that level
+        sh_diff = (r.sh - ref.sh).abs().amax((1, 2))
+        assert sh_diff[~sub_floor].max() < 1e-4 and sh_diff[sub_floor].max() < 2e-3
+        if f is decoded:  # away from ties the axes themselves agree
+            assert (r.rotations - ref.rotations).abs().max() < 1e-6
+
+
+def test_invert_rejects_non_finite_colours() -> None:
+    f = sample(random_splats(70, 1, seed=25))  # the kernel checks points and colours, per Gaussian
+    for value in (math.inf, -math.inf, math.nan):
+        colors = f.colors.clone()
+        colors[67, 100, 2] = value
+        with pytest.raises(FieldError, match="NaN"):
+            invert(Field(f.points, colors, f.opacity, f.centers, f.log_size, 1))

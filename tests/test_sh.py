@@ -64,3 +64,27 @@ def test_rgb_sh_round_trip():
 def test_bad_coefficient_counts_raise(k):
     with pytest.raises(ValueError, match="valid SH size"):
         sh.sh_degree_from_coeffs(k)
+
+
+# ---------------------------------------------------------------------- numba fast path vs torch formulation
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+@pytest.mark.parametrize("degree", [0, 1, 2, 3])
+def test_kernel_path_equals_torch_formulation(dtype: torch.dtype, degree: int) -> None:
+    # enough directions for the kernel path, in a batched shape and as a non-contiguous view
+    d = _random_dirs(2 * 3 * 200, seed=degree).to(dtype).reshape(2, 3, 200, 3)
+    fast = sh.sh_basis(degree, d)
+    assert fast.shape == (2, 3, 200, (degree + 1) ** 2) and fast.dtype == dtype
+    assert torch.equal(fast, sh._sh_basis_torch(degree, d))  # bitwise: same expressions, same order
+    strided = d.transpose(1, 2)
+    assert torch.equal(sh.sh_basis(degree, strided), sh._sh_basis_torch(degree, strided))
+
+
+def test_basis_autograd_path_is_differentiable() -> None:
+    d = _random_dirs(300, seed=3).requires_grad_(True)  # above the kernel threshold: grad forces torch
+    y = sh.sh_basis(3, d)
+    assert y.requires_grad
+    with torch.no_grad():
+        assert torch.equal(y, sh.sh_basis(3, d))
+    assert torch.autograd.gradcheck(lambda t: sh.sh_basis(3, t), (d[:20].detach().clone().requires_grad_(True),))
+    coeffs = torch.randn(5, 16, 3, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(sh.eval_sh, (coeffs, d[:5].detach().clone().requires_grad_(True)))

@@ -50,10 +50,11 @@ from typing import Any
 
 import numpy as np
 import torch
+from numba import njit, prange
 from torch import Tensor
 
 from .errors import SplatfieldError
-from .sh import MAX_SH_DEGREE, num_sh_coeffs, sh_basis
+from .sh import MAX_SH_DEGREE, SH_CONSTANTS, num_sh_coeffs, sh_basis, sh_basis_into
 from .splats import Splats, quat_to_rotmat, rotmat_to_quat
 
 DEFAULT_N_POINTS = 144
@@ -64,7 +65,16 @@ FIELD_DTYPES = (torch.float32, torch.float64)
 # them towards the DC term (band 2's zonal term equals a constant on a great circle and would otherwise take
 # DC). Relative to the template's Gram eigenvalue P / 4 pi it biases a fit by ~1e-7.
 SH_RIDGE = 1e-8
-_CHUNK = 4096  # Gaussians per block: bounds float64 intermediates such as the (chunk, P, 16) SH basis
+_CHUNK = 4096  # Gaussians per block of the torch path: bounds float64 intermediates such as the (chunk, P, 16) basis
+_BLOCK = 64  # Gaussians per parallel work item of the numba kernels: amortises scratch allocation, balances load
+_SH64 = np.array(SH_CONSTANTS, dtype=np.float64)
+_TINY64 = float(np.finfo(np.float64).tiny)
+_NORMALIZE_EPS = 1e-12  # torch.nn.functional.normalize's eps, reproduced by the kernels
+_EIG_SWEEPS = 12  # cap of the 3x3 Jacobi eigen-solver; it converges quadratically, in ~4 sweeps
+_POLISH_SWEEPS = 2  # one-sided Jacobi sweeps on the coordinates (see _polish_axes)
+# Fast-math flags of the kernels' P-long sums: reassociation and FMA contraction only (no finite-math or
+# no-NaN assumptions), so they vectorise; they change only the order of rounding, as a BLAS would.
+_REASSOC = {"reassoc", "contract"}
 
 # Seeds of the template: per supported size, points in one 1/48 of the sphere whose images under the 48
 # signed axis permutations make the template. Found by minimising the Riesz energy sum |x_i - x_j|^-s
@@ -253,10 +263,342 @@ def _check_template(template: Tensor) -> Tensor:
     return u
 
 
+# ---------------------------------------------------------------------- numba kernels
+# CPU fast paths of sample() and invert(): one pass per Gaussian, in float64, with no (N, P, K) temporaries.
+# Work is split into blocks of _BLOCK Gaussians, each allocating its own small scratch arrays.
+
+
+@njit(cache=True, inline="always")
+def _quat_to_rot(q: np.ndarray, rot: np.ndarray) -> None:
+    """Write the rotation matrix of quaternion ``q`` (4,) = (w, x, y, z), normalised, into ``rot`` (3, 3).
+
+    Same expressions as :func:`splatfield.splats.quat_to_rotmat` (normalisation with torch's eps).
+    """
+    nrm = max(math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]), _NORMALIZE_EPS)
+    w, x, y, z = q[0] / nrm, q[1] / nrm, q[2] / nrm, q[3] / nrm
+    rot[0, 0] = 1 - 2 * (y * y + z * z)
+    rot[0, 1] = 2 * (x * y - w * z)
+    rot[0, 2] = 2 * (x * z + w * y)
+    rot[1, 0] = 2 * (x * y + w * z)
+    rot[1, 1] = 1 - 2 * (x * x + z * z)
+    rot[1, 2] = 2 * (y * z - w * x)
+    rot[2, 0] = 2 * (x * z - w * y)
+    rot[2, 1] = 2 * (y * z + w * x)
+    rot[2, 2] = 1 - 2 * (x * x + y * y)
+
+
+@njit(parallel=True, cache=True)
+def _sample_kernel(quats: np.ndarray, log_scales: np.ndarray, sh: np.ndarray, u: np.ndarray, floor: float,
+                   points: np.ndarray, colors: np.ndarray) -> None:
+    """Fill ``points`` and ``colors`` (N, P, 3) (float32 or float64) from float64 splat parameters.
+
+    quats (N, 4), log_scales (N, 3), sh (N, K, 3), template u (P, 3). Per Gaussian: extents
+    e = exp(log_s - max log_s), point R diag(e) u, colour SH(normalize(R diag(e / max(e, floor)) u)) + 0.5.
+    """
+    n, p, k = quats.shape[0], u.shape[0], sh.shape[1]
+    for block in prange((n + _BLOCK - 1) // _BLOCK):
+        rot = np.empty((3, 3))
+        basis_t = np.empty((16, p))  # basis and colours of one Gaussian, point index last
+        color_t = np.empty((3, p))
+        for i in range(block * _BLOCK, min(n, (block + 1) * _BLOCK)):
+            _quat_to_rot(quats[i], rot)
+            top = max(log_scales[i, 0], log_scales[i, 1], log_scales[i, 2])
+            e0, e1, e2 = math.exp(log_scales[i, 0] - top), math.exp(log_scales[i, 1] - top), \
+                math.exp(log_scales[i, 2] - top)
+            w0, w1, w2 = e0 / max(e0, floor), e1 / max(e1, floor), e2 / max(e2, floor)
+            for j in range(p):
+                a0, a1, a2 = u[j, 0] * e0, u[j, 1] * e1, u[j, 2] * e2
+                b0, b1, b2 = u[j, 0] * w0, u[j, 1] * w1, u[j, 2] * w2
+                dx = b0 * rot[0, 0] + b1 * rot[0, 1] + b2 * rot[0, 2]
+                dy = b0 * rot[1, 0] + b1 * rot[1, 1] + b2 * rot[1, 2]
+                dz = b0 * rot[2, 0] + b1 * rot[2, 1] + b2 * rot[2, 2]
+                for r in range(3):
+                    points[i, j, r] = a0 * rot[r, 0] + a1 * rot[r, 1] + a2 * rot[r, 2]
+                nrm = max(math.sqrt(dx * dx + dy * dy + dz * dz), _NORMALIZE_EPS)
+                sh_basis_into(dx / nrm, dy / nrm, dz / nrm, k, _SH64, basis_t[:, j])
+            # sum over coefficients in order, vectorised over points: a P-long loop per term instead of
+            # a 16-long dependency chain per point
+            color_t[:] = 0.0
+            for m in range(k):
+                for c in range(3):
+                    coeff = sh[i, m, c]
+                    for j in range(p):
+                        color_t[c, j] += coeff * basis_t[m, j]
+            for j in range(p):
+                for c in range(3):
+                    colors[i, j, c] = color_t[c, j] + 0.5
+
+
+@njit(cache=True, fastmath=_REASSOC)
+def _second_moment(x: np.ndarray, mom: np.ndarray) -> None:
+    """Second moment (3, 3) about the origin of cloud ``x`` (P, 3), into ``mom``."""
+    p = x.shape[0]
+    m00 = m11 = m22 = m01 = m02 = m12 = 0.0
+    for j in range(p):
+        x0, x1, x2 = float(x[j, 0]), float(x[j, 1]), float(x[j, 2])
+        m00 += x0 * x0
+        m11 += x1 * x1
+        m22 += x2 * x2
+        m01 += x0 * x1
+        m02 += x0 * x2
+        m12 += x1 * x2
+    mom[0, 0], mom[1, 1], mom[2, 2] = m00 / p, m11 / p, m22 / p
+    mom[0, 1] = mom[1, 0] = m01 / p
+    mom[0, 2] = mom[2, 0] = m02 / p
+    mom[1, 2] = mom[2, 1] = m12 / p
+
+
+@njit(cache=True)
+def _sym3_eigvecs(m: np.ndarray, v: np.ndarray) -> None:
+    """Eigenvectors of the symmetric 3x3 ``m`` (destroyed: left diagonal) into the columns of ``v``.
+
+    Cyclic two-sided Jacobi (Rutishauser's update): as accurate as LAPACK's eigh (eigenvalues to
+    eps * the largest), and far cheaper than batched ``torch.linalg.eigh`` for millions of tiny matrices.
+    """
+    for r in range(3):
+        for c in range(3):
+            v[r, c] = 1.0 if r == c else 0.0
+    for sweep in range(_EIG_SWEEPS):
+        if m[0, 1] == 0.0 and m[0, 2] == 0.0 and m[1, 2] == 0.0:
+            return
+        for p, q in ((0, 1), (0, 2), (1, 2)):
+            apq = m[p, q]
+            if apq == 0.0:
+                continue
+            g = 100.0 * abs(apq)
+            # after a few sweeps an element below the rounding of both diagonal entries is zero
+            if sweep > 3 and abs(m[p, p]) + g == abs(m[p, p]) and abs(m[q, q]) + g == abs(m[q, q]):
+                m[p, q] = m[q, p] = 0.0
+                continue
+            theta = (m[q, q] - m[p, p]) / (2.0 * apq)
+            # tangent of the smaller of the angles that zero m[p, q]
+            if abs(theta) > 1e150:  # theta^2 would overflow
+                t = 0.5 / theta
+            else:
+                t = math.copysign(1.0 / (abs(theta) + math.sqrt(theta * theta + 1.0)), theta)
+            c = 1.0 / math.sqrt(t * t + 1.0)
+            s = t * c
+            tau = s / (1.0 + c)
+            m[p, p] -= t * apq
+            m[q, q] += t * apq
+            m[p, q] = m[q, p] = 0.0
+            r = 3 - p - q  # the third index
+            g, h = m[r, p], m[r, q]
+            m[r, p] = m[p, r] = g - s * (h + g * tau)
+            m[r, q] = m[q, r] = h + s * (g - h * tau)
+            for row in range(3):
+                g, h = v[row, p], v[row, q]
+                v[row, p] = g - s * (h + g * tau)
+                v[row, q] = h + s * (g - h * tau)
+
+
+@njit(cache=True, fastmath=_REASSOC)
+def _polish_axes(x: np.ndarray, rot: np.ndarray) -> None:
+    """Refine principal axes ``rot`` (3, 3) of cloud ``x`` (P, 3) in place by one-sided Jacobi rotations.
+
+    An eigen-solver of the second moment resolves eigenvalues only to eps * the largest, so the two
+    thin axes of a needle come out mixed; rotations computed from the projected coordinates themselves
+    (which keep their own relative precision) separate them. Two sweeps suffice from a converged start.
+    """
+    n = x.shape[0]
+    for _ in range(_POLISH_SWEEPS):
+        for a, b in ((0, 1), (0, 2), (1, 2)):
+            saa = sbb = sab = 0.0
+            for j in range(n):
+                x0, x1, x2 = float(x[j, 0]), float(x[j, 1]), float(x[j, 2])
+                ya = x0 * rot[0, a] + x1 * rot[1, a] + x2 * rot[2, a]
+                yb = x0 * rot[0, b] + x1 * rot[1, b] + x2 * rot[2, b]
+                saa += ya * ya
+                sbb += yb * yb
+                sab += ya * yb
+            theta = 0.5 * math.atan2(2.0 * sab, saa - sbb)  # zeroes the cross moment
+            c, s = math.cos(theta), math.sin(theta)
+            for r in range(3):
+                ca, cb = rot[r, a], rot[r, b]
+                rot[r, a], rot[r, b] = c * ca + s * cb, c * cb - s * ca
+
+
+@njit(cache=True, fastmath=_REASSOC)
+def _canonical_axes(x: np.ndarray, rot: np.ndarray, ext2: np.ndarray) -> None:
+    """Canonical form of axes ``rot`` (3, 3) of cloud ``x`` (P, 3), in place; ``ext2`` (3,) gets the
+    squared extents 3 mean(y_k^2), descending.
+
+    Axes sorted by extent, descending; the first two signed so that their largest-magnitude component
+    is positive; the third their cross product (det R = +1).
+    """
+    n = x.shape[0]
+    for k in range(3):
+        acc = 0.0
+        for j in range(n):
+            y = float(x[j, 0]) * rot[0, k] + float(x[j, 1]) * rot[1, k] + float(x[j, 2]) * rot[2, k]
+            acc += y * y
+        ext2[k] = 3.0 * (acc / n)
+    for k in range(1, 3):  # insertion sort of three columns by extent, descending
+        j = k
+        while j > 0 and ext2[j] > ext2[j - 1]:
+            ext2[j], ext2[j - 1] = ext2[j - 1], ext2[j]
+            for r in range(3):
+                rot[r, j], rot[r, j - 1] = rot[r, j - 1], rot[r, j]
+            j -= 1
+    for k in range(2):
+        big = 0
+        for r in range(1, 3):
+            if abs(rot[r, k]) > abs(rot[big, k]):
+                big = r
+        if rot[big, k] < 0.0:
+            for r in range(3):
+                rot[r, k] = -rot[r, k]
+    rot[0, 2] = rot[1, 0] * rot[2, 1] - rot[2, 0] * rot[1, 1]
+    rot[1, 2] = rot[2, 0] * rot[0, 1] - rot[0, 0] * rot[2, 1]
+    rot[2, 2] = rot[0, 0] * rot[1, 1] - rot[1, 0] * rot[0, 1]
+
+
+@njit(cache=True)
+def _solve_spd(a: np.ndarray, b: np.ndarray, k: int) -> None:
+    """Solve a[:k, :k] z = b[:k] for symmetric positive definite ``a`` by Cholesky, in place.
+
+    ``a``'s lower triangle becomes the Cholesky factor; ``b`` (>= k, 3) becomes the solution.
+    """
+    for j in range(k):
+        d = a[j, j]
+        for m in range(j):
+            d -= a[j, m] * a[j, m]
+        d = math.sqrt(d)
+        a[j, j] = d
+        for i in range(j + 1, k):
+            acc = a[i, j]
+            for m in range(j):
+                acc -= a[i, m] * a[j, m]
+            a[i, j] = acc / d
+    for c in range(b.shape[1]):
+        for i in range(k):  # L w = b
+            acc = b[i, c]
+            for m in range(i):
+                acc -= a[i, m] * b[m, c]
+            b[i, c] = acc / a[i, i]
+        for i in range(k - 1, -1, -1):  # L^T z = w
+            acc = b[i, c]
+            for m in range(i + 1, k):
+                acc -= a[m, i] * b[m, c]
+            b[i, c] = acc / a[i, i]
+
+
+@njit(cache=True, fastmath=_REASSOC)
+def _normal_equations(basis_t: np.ndarray, values_t: np.ndarray, k: int, ridge: float, gram: np.ndarray,
+                      rhs: np.ndarray) -> None:
+    """gram[:k, :k] = B^T B + ridge on the diagonal of bands >= 1, rhs[:k] = B^T V, for B = basis_t[:k].T (P, k)
+    and V = values_t.T (P, 3).
+
+    These P-long dot products are the bulk of invert's work (see ``_REASSOC`` for how they vectorise).
+    """
+    p = basis_t.shape[1]
+    for a in range(k):
+        for b in range(a, k):
+            acc = 0.0
+            for j in range(p):
+                acc += basis_t[a, j] * basis_t[b, j]
+            gram[a, b] = gram[b, a] = acc
+        for c in range(3):
+            acc = 0.0
+            for j in range(p):
+                acc += basis_t[a, j] * values_t[c, j]
+            rhs[a, c] = acc
+    for a in range(1, k):
+        gram[a, a] += ridge
+
+
+@njit(parallel=True, cache=True)
+def _invert_kernel(points: np.ndarray, colors: np.ndarray, floor: float, n_coeffs: int, ridge: float,
+                   rots: np.ndarray, log_ext: np.ndarray, sh: np.ndarray, finite: np.ndarray) -> None:
+    """Principal axes, log-extents and SH fit of every cloud, see :func:`invert`.
+
+    points, colors (N, P, 3), float32 or float64, any strides; outputs rots (N, 3, 3), log_ext (N, 3),
+    sh (N, n_coeffs, 3), float64, and finite (N,) bool: whether the Gaussian's points and colours are all
+    finite (checked here, where they are read anyway, instead of by a separate pass over the cloud).
+    """
+    n, p = points.shape[0], points.shape[1]
+    for block in prange((n + _BLOCK - 1) // _BLOCK):
+        mom = np.empty((3, 3))
+        rot = np.empty((3, 3))
+        ext2 = np.empty(3)
+        clamped = np.empty(3)
+        basis_t = np.empty((16, p))  # basis and colours - 0.5 of one cloud, point index last
+        values_t = np.empty((3, p))
+        gram = np.empty((16, 16))
+        rhs = np.empty((16, 3))
+        for i in range(block * _BLOCK, min(n, (block + 1) * _BLOCK)):
+            x = points[i]
+            _second_moment(x, mom)
+            _sym3_eigvecs(mom, rot)
+            _polish_axes(x, rot)
+            _canonical_axes(x, rot, ext2)
+            for k in range(3):
+                e = math.sqrt(max(ext2[k], _TINY64))
+                log_ext[i, k] = math.log(e)
+                clamped[k] = e
+            for k in range(3):
+                clamped[k] = max(clamped[k], floor * clamped[0])
+            nonfinite = 0.0  # x * 0 is 0 for finite x and NaN for NaN / +-inf
+            for j in range(p):
+                x0, x1, x2 = float(x[j, 0]), float(x[j, 1]), float(x[j, 2])
+                nonfinite += x0 * 0.0 + x1 * 0.0 + x2 * 0.0
+                # whitened coordinates along the axes, turned back into the world frame
+                w0 = (x0 * rot[0, 0] + x1 * rot[1, 0] + x2 * rot[2, 0]) / clamped[0]
+                w1 = (x0 * rot[0, 1] + x1 * rot[1, 1] + x2 * rot[2, 1]) / clamped[1]
+                w2 = (x0 * rot[0, 2] + x1 * rot[1, 2] + x2 * rot[2, 2]) / clamped[2]
+                dx = w0 * rot[0, 0] + w1 * rot[0, 1] + w2 * rot[0, 2]
+                dy = w0 * rot[1, 0] + w1 * rot[1, 1] + w2 * rot[1, 2]
+                dz = w0 * rot[2, 0] + w1 * rot[2, 1] + w2 * rot[2, 2]
+                nrm = max(math.sqrt(dx * dx + dy * dy + dz * dz), _NORMALIZE_EPS)
+                sh_basis_into(dx / nrm, dy / nrm, dz / nrm, n_coeffs, _SH64, basis_t[:, j])
+                for c in range(3):
+                    values_t[c, j] = float(colors[i, j, c]) - 0.5
+                    nonfinite += values_t[c, j] * 0.0
+            finite[i] = nonfinite == 0.0
+            _normal_equations(basis_t, values_t, n_coeffs, ridge, gram, rhs)
+            _solve_spd(gram, rhs, n_coeffs)
+            for a in range(n_coeffs):
+                for c in range(3):
+                    sh[i, a, c] = rhs[a, c]
+            for r in range(3):
+                for c in range(3):
+                    rots[i, r, c] = rot[r, c]
+
+
 # ---------------------------------------------------------------------- sample
 def _eval_sh_batched(sh: Tensor, dirs: Tensor) -> Tensor:
     """sum_k sh[n, k, c] Y_k(dirs[n, p]) for (N, K, 3) coefficients and (N, P, 3) directions -> (N, P, 3)."""
     return torch.bmm(sh_basis(math.isqrt(sh.shape[1]) - 1, dirs), sh)
+
+
+def _sample_torch(splats: Splats, u: Tensor, floor: float) -> tuple[Tensor, Tensor]:
+    """Differentiable (N, P, 3) float64 points and colours of :func:`sample`, for autograd and non-CPU devices."""
+    points, colors = [], []
+    for start in range(0, len(splats), _CHUNK):
+        part = splats[start:start + _CHUNK]
+        rot = quat_to_rotmat(part.quats.to(torch.float64))                   # (n, 3, 3)
+        log_s = part.log_scales.to(torch.float64)
+        rel = torch.exp(log_s - log_s.amax(-1, keepdim=True))              # (n, 3) extents, largest = 1
+        # rows: x = R diag(e) u  <=>  x^T = u^T diag(e) R^T
+        points.append((u * rel[:, None, :]) @ rot.transpose(-1, -2))
+        # R diag(e / e_clamped) u: exactly R u unless an axis is below the floor (same formula as invert)
+        dirs = (u * (rel / rel.clamp_min(floor))[:, None, :]) @ rot.transpose(-1, -2)
+        dirs = torch.nn.functional.normalize(dirs, dim=-1)
+        colors.append(_eval_sh_batched(part.sh.to(torch.float64), dirs) + 0.5)
+    if not points:
+        empty = torch.zeros(0, u.shape[0], 3, dtype=torch.float64, device=splats.device)
+        return empty, empty
+    return torch.cat(points), torch.cat(colors)
+
+
+def _sample_numba(splats: Splats, u: Tensor, floor: float, dtype: torch.dtype) -> tuple[Tensor, Tensor]:
+    """(N, P, 3) ``dtype`` points and colours of :func:`sample` from the CPU kernel (no autograd)."""
+    n, p = len(splats), u.shape[0]
+    np_dtype = np.float64 if dtype == torch.float64 else np.float32
+    points, colors = np.empty((n, p, 3), np_dtype), np.empty((n, p, 3), np_dtype)
+    as64 = lambda t: t.detach().to(torch.float64).contiguous().numpy()  # noqa: E731
+    _sample_kernel(as64(splats.quats), as64(splats.log_scales), as64(splats.sh), as64(u), floor, points, colors)
+    return torch.from_numpy(points), torch.from_numpy(colors)
 
 
 def sample(
@@ -268,7 +610,9 @@ def sample(
 ) -> Field:
     """The field of every Gaussian: P points x = mu + r R diag(s) u for the template points u, normalised.
 
-    Point i of every Gaussian belongs to template point i. Computed in float64 whatever ``dtype``.
+    Point i of every Gaussian belongs to template point i. Computed in float64 whatever ``dtype``: on
+    the CPU without autograd by a parallel numba kernel, otherwise (splats requiring grad, other
+    devices) by the equivalent differentiable torch formulation.
 
     Args:
         splats: N Gaussians (validated: no NaN, no zero quaternion).
@@ -292,25 +636,17 @@ def sample(
         raise FieldError(f"dtype must be torch.float32 or torch.float64, got {dtype}")
     u = (sphere_template(n_points, torch.float64) if template is None else _check_template(template)).to(splats.device)
     floor = thin_floor(dtype)
-    points, colors = [], []
-    for start in range(0, len(splats), _CHUNK):
-        part = splats[start:start + _CHUNK]
-        rot = quat_to_rotmat(part.quats.to(torch.float64))                   # (n, 3, 3)
-        log_s = part.log_scales.to(torch.float64)
-        rel = torch.exp(log_s - log_s.amax(-1, keepdim=True))              # (n, 3) extents, largest = 1
-        # rows: x = R diag(e) u  <=>  x^T = u^T diag(e) R^T
-        points.append((u * rel[:, None, :]) @ rot.transpose(-1, -2))
-        # R diag(e / e_clamped) u: exactly R u unless an axis is below the floor (same formula as invert)
-        dirs = (u * (rel / rel.clamp_min(floor))[:, None, :]) @ rot.transpose(-1, -2)
-        dirs = torch.nn.functional.normalize(dirs, dim=-1)
-        colors.append(_eval_sh_batched(part.sh.to(torch.float64), dirs) + 0.5)
+    needs_grad = torch.is_grad_enabled() and any(t.requires_grad for t in (splats.quats, splats.log_scales, splats.sh))
+    if needs_grad or splats.device.type != "cpu":
+        points, colors = _sample_torch(splats, u, floor)
+    else:
+        points, colors = _sample_numba(splats, u, floor, dtype)
     n, p = len(splats), u.shape[0]
     opacity = torch.sigmoid(splats.opacity_logits.to(torch.float64))[:, None].expand(n, p)
     log_size = splats.log_scales.to(torch.float64).amax(-1) + math.log(radius)
-    empty = torch.zeros(0, p, 3, dtype=torch.float64, device=splats.device)
     return Field(
-        points=torch.cat(points).to(dtype) if points else empty.to(dtype),
-        colors=torch.cat(colors).to(dtype) if colors else empty.to(dtype),
+        points=points.to(dtype),
+        colors=colors.to(dtype),
         opacity=opacity.to(dtype).contiguous(),
         centers=splats.means.to(dtype),
         log_size=log_size.to(dtype),
@@ -320,56 +656,15 @@ def sample(
 
 
 # ---------------------------------------------------------------------- invert
-def _jacobi_polish(x: Tensor, rot: Tensor, sweeps: int = 2) -> Tensor:
-    """Refine principal axes ``rot`` (n, 3, 3) of clouds ``x`` (n, P, 3) by one-sided Jacobi rotations.
-
-    ``eigh`` of the 3x3 second moment resolves eigenvalues only to eps * the largest, so the two thin
-    axes of a needle come out mixed; rotations computed from the projected coordinates themselves (which
-    keep their own relative precision) separate them. Two sweeps suffice from eigh's near-diagonal start.
-    """
-    for _ in range(sweeps):
-        for a, b in ((0, 1), (0, 2), (1, 2)):
-            y = x @ rot[..., [a, b]]                                  # (n, P, 2)
-            saa, sbb = (y[..., 0] ** 2).sum(-1), (y[..., 1] ** 2).sum(-1)
-            sab = (y[..., 0] * y[..., 1]).sum(-1)
-            theta = 0.5 * torch.atan2(2 * sab, saa - sbb)             # zeroes the cross moment
-            c, s = torch.cos(theta)[:, None], torch.sin(theta)[:, None]
-            ca, cb = rot[..., a], rot[..., b]
-            rot = rot.clone()
-            rot[..., a], rot[..., b] = c * ca + s * cb, c * cb - s * ca
-    return rot
-
-
-def _canonical_axes(rot: Tensor, ext2: Tensor) -> tuple[Tensor, Tensor]:
-    """Sort axes by extent, descending; sign the first two by their largest component; third = cross."""
-    order = ext2.argsort(-1, descending=True)
-    ext2 = ext2.gather(-1, order)
-    rot = rot.gather(-1, order[:, None, :].expand_as(rot))
-    first_two = rot[..., :2]
-    biggest = first_two.abs().argmax(-2, keepdim=True)                 # (n, 1, 2)
-    sign = torch.where(first_two.gather(-2, biggest) < 0, -1.0, 1.0).to(rot.dtype)
-    first_two = first_two * sign
-    third = torch.linalg.cross(first_two[..., 0], first_two[..., 1], dim=-1)
-    return torch.cat([first_two, third[..., None]], -1), ext2
-
-
-def _fit_sh(dirs: Tensor, values: Tensor, degree: int) -> Tensor:
-    """Least-squares SH (n, K, 3) of ``values`` (n, P, 3) at unit ``dirs`` (n, P, 3), ridge on bands >= 1."""
-    basis = sh_basis(degree, dirs)                                      # (n, P, K)
-    k, p = basis.shape[-1], basis.shape[-2]
-    ridge = torch.full((k,), SH_RIDGE * p, dtype=basis.dtype, device=basis.device)
-    ridge[0] = 0.0
-    gram = basis.transpose(-1, -2) @ basis + torch.diag(ridge)
-    return torch.linalg.solve(gram, basis.transpose(-1, -2) @ values)
-
-
 def invert(field: Field, sh_degree: int | None = None, dtype: torch.dtype = torch.float32) -> Splats:
     """Recover Gaussians from their fields (exactly, up to canonical form, from :func:`sample`'s fields).
 
-    Per Gaussian, in float64: principal axes of the points' second moment about the origin (eigh, then
-    Jacobi-polished) give R; extents e_k = sqrt(3 mean y_k^2) of the coordinates y along them give the
-    scales; directions normalize(R diag(1/max(e, floor)) y) the SH by least squares (ridge on bands >= 1);
-    the mean opacity channel the opacity; ``field.centers`` the means. See the module doc for the choices.
+    Per Gaussian, in float64 (a parallel numba kernel on the CPU; not differentiable): principal axes of
+    the points' second moment about the origin (3x3 Jacobi eigenvectors, then Jacobi-polished on the
+    coordinates) give R; extents e_k = sqrt(3 mean y_k^2) of the coordinates y along them give the
+    scales; directions normalize(R diag(1/max(e, floor)) y) the SH by least squares (normal equations,
+    Cholesky; ridge on bands >= 1); the mean opacity channel the opacity; ``field.centers`` the means.
+    See the module doc for the choices.
 
     Args:
         field: fields of N Gaussians, sampled or decoded (any point order).
@@ -378,7 +673,7 @@ def invert(field: Field, sh_degree: int | None = None, dtype: torch.dtype = torc
 
     Returns:
         N Gaussians in canonical form (scales descending, det R = +1, quaternion w >= 0); opacity 1 and 0
-        come back as logits +inf and -inf.
+        come back as logits +inf and -inf. On the field's device.
     """
     if not isinstance(field, Field):
         raise FieldError(f"invert needs a Field, got {type(field).__name__}")
@@ -386,32 +681,28 @@ def invert(field: Field, sh_degree: int | None = None, dtype: torch.dtype = torc
     if isinstance(degree, bool) or not isinstance(degree, int) or not 0 <= degree <= MAX_SH_DEGREE:
         raise FieldError(f"sh_degree must be an int in 0..{MAX_SH_DEGREE}, got {degree!r}")
     p = field.n_points
-    if p < num_sh_coeffs(degree):
-        raise FieldError(f"fitting SH degree {degree} needs at least {num_sh_coeffs(degree)} points, got {p}")
-    if not all(torch.isfinite(t).all() for t in (field.points, field.colors, field.opacity, field.log_size)):
+    k = num_sh_coeffs(degree)
+    if p < k:
+        raise FieldError(f"fitting SH degree {degree} needs at least {k} points, got {p}")
+    # (points and colours are checked by the kernel)
+    if not (torch.isfinite(field.opacity).all() and torch.isfinite(field.log_size).all()):
         raise FieldError("field has NaN/Inf values")
-    floor = thin_floor(field.dtype)
-    rots, log_ext, shs = [], [], []
-    for start in range(0, len(field), _CHUNK):
-        x = field.points[start:start + _CHUNK].to(torch.float64)        # (n, P, 3)
-        rot = _jacobi_polish(x, torch.linalg.eigh(x.transpose(-1, -2) @ x / p).eigenvectors)
-        rot, ext2 = _canonical_axes(rot, 3 * ((x @ rot) ** 2).mean(1))
-        y = x @ rot                                                    # coordinates along canonical axes
-        ext = ext2.clamp_min(torch.finfo(torch.float64).tiny).sqrt()
-        clamped = ext.clamp_min(floor * ext[:, :1])
-        dirs = torch.nn.functional.normalize((y / clamped[:, None, :]) @ rot.transpose(-1, -2), dim=-1)
-        values = field.colors[start:start + _CHUNK].to(torch.float64) - 0.5
-        rots.append(rot)
-        log_ext.append(ext.log())
-        shs.append(_fit_sh(dirs, values, degree))
-    if not rots:
+    n = len(field)
+    if n == 0:
         return Splats.empty(degree, device=field.device, dtype=dtype)
+    rots, log_ext, sh, finite = np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((n, k, 3)), np.empty(n, np.bool_)
+    # strided views (e.g. Field.from_cloud's) go to the kernel as they are: no copy of the cloud
+    _invert_kernel(field.points.detach().cpu().numpy(), field.colors.detach().cpu().numpy(), thin_floor(field.dtype),
+                   k, SH_RIDGE * p, rots, log_ext, sh, finite)
+    if not finite.all():
+        raise FieldError("field has NaN/Inf values")
     opacity = field.opacity.to(torch.float64).mean(-1).clamp(0.0, 1.0)
     log_size = field.log_size.to(torch.float64)
+    to = lambda a: torch.from_numpy(a).to(field.device)  # noqa: E731
     return Splats(
         means=field.centers.to(dtype),
-        quats=rotmat_to_quat(torch.cat(rots)).to(dtype),
-        log_scales=(torch.cat(log_ext) + log_size[:, None] - math.log(field.radius)).to(dtype),
+        quats=rotmat_to_quat(to(rots)).to(dtype),
+        log_scales=(to(log_ext) + log_size[:, None] - math.log(field.radius)).to(dtype),
         opacity_logits=(torch.log(opacity) - torch.log1p(-opacity)).to(dtype),  # 1 -> +inf, 0 -> -inf
-        sh=torch.cat(shs).to(dtype),
+        sh=to(sh).to(dtype),
     )

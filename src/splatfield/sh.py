@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
+from numba import njit, prange
 from torch import Tensor
 
 C0 = 0.28209479177387814
@@ -33,6 +35,12 @@ C3 = (
 )
 
 MAX_SH_DEGREE = 3
+# Every constant of the basis, in the order sh_basis_into reads them: C0, C1, C2[0..4], C3[0..6], then the
+# integer factors 2, 3, 4. Passed as an array of the directions' dtype, so float32 directions are evaluated
+# in float32 arithmetic exactly as torch evaluates the same expressions (bitwise equal results).
+SH_CONSTANTS = (C0, C1, *C2, *C3, 2.0, 3.0, 4.0)
+# below this many directions the numba kernel's thread start-up costs more than torch's few small ops save
+_KERNEL_MIN_DIRS = 256
 
 
 def num_sh_coeffs(degree: int) -> int:
@@ -50,17 +58,48 @@ def sh_degree_from_coeffs(k: int) -> int:
     return d
 
 
-def sh_basis(degree: int, dirs: Tensor) -> Tensor:
-    """Evaluate the real SH basis.
+@njit(cache=True, inline="always")
+def sh_basis_into(x: float, y: float, z: float, n_coeffs: int, c: np.ndarray, out: np.ndarray) -> None:
+    """Write the first ``n_coeffs`` (1, 4, 9 or 16) basis values at unit direction (x, y, z) into ``out``.
 
-    Args:
-        degree: 0..3.
-        dirs: (..., 3) unit directions.
-
-    Returns:
-        (..., (degree+1)^2) basis values Y_k(dir).
+    ``c`` is ``SH_CONSTANTS`` as an array; arithmetic is in its dtype. The expressions and their order
+    are those of :func:`sh_basis`'s torch formulation, so both give identical values. Inlined into the
+    kernels of ``splatfield.field``, whose numba cache does not notice edits here: clear it after one.
     """
-    num_sh_coeffs(degree)
+    out[0] = c[0]
+    if n_coeffs > 1:
+        out[1] = -c[1] * y
+        out[2] = c[1] * z
+        out[3] = -c[1] * x
+    if n_coeffs > 4:
+        xx, yy, zz = x * x, y * y, z * z
+        xy, yz, xz = x * y, y * z, x * z
+        two, three, four = c[14], c[15], c[16]
+        out[4] = c[2] * xy
+        out[5] = c[3] * yz
+        out[6] = c[4] * (two * zz - xx - yy)
+        out[7] = c[5] * xz
+        out[8] = c[6] * (xx - yy)
+        if n_coeffs > 9:
+            out[9] = c[7] * y * (three * xx - yy)
+            out[10] = c[8] * xy * z
+            out[11] = c[9] * y * (four * zz - xx - yy)
+            out[12] = c[10] * z * (two * zz - three * xx - three * yy)
+            out[13] = c[11] * x * (four * zz - xx - yy)
+            out[14] = c[12] * z * (xx - yy)
+            out[15] = c[13] * x * (xx - three * yy)
+
+
+@njit(parallel=True, cache=True)
+def _sh_basis_kernel(dirs: np.ndarray, c: np.ndarray, out: np.ndarray) -> None:
+    """(M, 3) directions -> (M, K) basis values, one direction per iteration."""
+    n_coeffs = out.shape[1]
+    for i in prange(dirs.shape[0]):
+        sh_basis_into(dirs[i, 0], dirs[i, 1], dirs[i, 2], n_coeffs, c, out[i])
+
+
+def _sh_basis_torch(degree: int, dirs: Tensor) -> Tensor:
+    """Differentiable formulation of :func:`sh_basis` (any device, any float dtype, autograd)."""
     x, y, z = dirs.unbind(-1)
     out = [torch.full_like(x, C0)]
     if degree >= 1:
@@ -86,6 +125,31 @@ def sh_basis(degree: int, dirs: Tensor) -> Tensor:
             C3[6] * x * (xx - 3.0 * yy),
         ]
     return torch.stack(out, dim=-1)
+
+
+def sh_basis(degree: int, dirs: Tensor) -> Tensor:
+    """Evaluate the real SH basis.
+
+    CPU float32/float64 directions that need no gradient go through a numba kernel (one pass, no
+    temporaries; ~10x faster than the torch formulation for many directions); anything else (autograd,
+    other devices or dtypes) through the differentiable torch formulation. Both give identical values.
+
+    Args:
+        degree: 0..3.
+        dirs: (..., 3) unit directions.
+
+    Returns:
+        (..., (degree+1)^2) basis values Y_k(dir), in ``dirs``' dtype and on its device.
+    """
+    k = num_sh_coeffs(degree)
+    needs_grad = dirs.requires_grad and torch.is_grad_enabled()
+    if needs_grad or dirs.device.type != "cpu" or dirs.dtype not in (torch.float32, torch.float64) \
+            or dirs.numel() < 3 * _KERNEL_MIN_DIRS:
+        return _sh_basis_torch(degree, dirs)
+    flat = dirs.detach().reshape(-1, 3).contiguous().numpy()
+    out = np.empty((flat.shape[0], k), dtype=flat.dtype)
+    _sh_basis_kernel(flat, np.array(SH_CONSTANTS, dtype=flat.dtype), out)
+    return torch.from_numpy(out).reshape(*dirs.shape[:-1], k)
 
 
 def eval_sh(sh: Tensor, dirs: Tensor, degree: int | None = None) -> Tensor:
