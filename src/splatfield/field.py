@@ -55,7 +55,7 @@ from torch import Tensor
 
 from .errors import SplatfieldError
 from .sh import MAX_SH_DEGREE, SH_CONSTANTS, num_sh_coeffs, sh_basis, sh_basis_into
-from .splats import Splats, quat_to_rotmat, rotmat_to_quat
+from .splats import Splats, quat_to_rotmat, rotmat_to_quat, row_index
 
 DEFAULT_N_POINTS = 144
 DEFAULT_RADIUS = 1.0
@@ -192,17 +192,7 @@ class Field:
 
     def __getitem__(self, index: Any) -> Field:
         """Select Gaussians by int, slice, index tensor/array or boolean mask; the result is a ``Field``."""
-        if isinstance(index, (int, np.integer)) and not isinstance(index, bool):
-            i = int(index) + (len(self) if index < 0 else 0)
-            if not 0 <= i < len(self):
-                raise IndexError(f"index {int(index)} out of range for a Field of {len(self)} Gaussians")
-            index = slice(i, i + 1)
-        if isinstance(index, np.ndarray):
-            index = torch.from_numpy(index)
-        if isinstance(index, Tensor):
-            index = index.to(self.device)
-            if index.dtype == torch.bool and index.shape != (len(self),):
-                raise IndexError(f"boolean mask has shape {tuple(index.shape)}, expected ({len(self)},)")
+        index = row_index(index, len(self), self.device)
         return self._map(lambda t: t[index])
 
     def to(self, device: str | torch.device | None = None, dtype: torch.dtype | None = None) -> Field:

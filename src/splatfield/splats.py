@@ -64,6 +64,26 @@ def rotmat_to_quat(rotmats: Tensor) -> Tensor:
     return torch.nn.functional.normalize(q, dim=-1)
 
 
+def row_index(index: Any, n: int, device: torch.device) -> Any:
+    """Normalise a row selector over ``n`` rows so that indexing keeps the leading dimension.
+
+    An int becomes a one-row slice (negative ints count from the end; out of range raises IndexError),
+    numpy arrays become tensors on ``device``, and a boolean mask must have shape (n,).
+    """
+    if isinstance(index, (int, np.integer)) and not isinstance(index, bool):
+        i = int(index) + (n if index < 0 else 0)
+        if not 0 <= i < n:
+            raise IndexError(f"index {int(index)} out of range for {n} rows")
+        return slice(i, i + 1)
+    if isinstance(index, np.ndarray):
+        index = torch.from_numpy(index)
+    if isinstance(index, Tensor):
+        index = index.to(device)
+        if index.dtype == torch.bool and index.shape != (n,):
+            raise IndexError(f"boolean mask has shape {tuple(index.shape)}, expected ({n},)")
+    return index
+
+
 @dataclass
 class Splats:
     """N 3D Gaussians.
@@ -188,14 +208,7 @@ class Splats:
 
     def __getitem__(self, index: Any) -> Splats:
         """Select splats by int, slice, index tensor/array or boolean mask; the result is a ``Splats``."""
-        if isinstance(index, int):
-            index = slice(index, index + 1) if index != -1 else slice(-1, None)
-        if isinstance(index, np.ndarray):
-            index = torch.from_numpy(index)
-        if isinstance(index, Tensor):
-            index = index.to(self.device)
-            if index.dtype == torch.bool and index.shape != (len(self),):
-                raise IndexError(f"boolean mask has shape {tuple(index.shape)}, expected ({len(self)},)")
+        index = row_index(index, len(self), self.device)
         return self._map(lambda t: t[index])
 
     def to(self, device: str | torch.device | None = None, dtype: torch.dtype | None = None) -> Splats:
