@@ -12,9 +12,9 @@ from PIL import Image
 import splatfield as sf
 import splatfield.cli.latent  # noqa: F401  (registers the commands until cli/__init__ imports it)
 from splatfield.cli import main
+from splatfield.io.ply import read_extra
 from splatfield.splats import Splats
 from splatfield.vae.data import random_training_splats
-from splatfield.vae.latent_space import read_ply_labels
 from splatfield.vae.train import TrainConfig, train
 
 TINY = dict(latent_dim=8, n_points=96, encoder_widths=[16, 32], decoder_width=32, batch_size=16, val_size=8,
@@ -81,7 +81,7 @@ def test_cluster_json_ply_and_figure(setup, capsys, tmp_path):
     assert res["k"] == 2 and res["count"] == 60
     for name in ("sfvae", "param", "theta"):
         assert set(res["ari"][name]) == {"features", "features+position"}
-        labels = read_ply_labels(tmp_path / f"clusters_{name}.ply")
+        labels = read_extra(tmp_path / f"clusters_{name}.ply")["cluster"]
         assert labels.shape == (60,) and set(labels.tolist()) <= {0, 1}
         assert len(sf.load(tmp_path / f"clusters_{name}.ply")) == 60
     assert png_size(tmp_path / "clusters.png")[0] == 7 * 48  # truth + 3 methods x 2 variants

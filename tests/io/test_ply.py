@@ -135,6 +135,7 @@ def test_load_save_dispatch(tmp_path):
 
 
 def test_many_blocks(tmp_path, monkeypatch):
+    monkeypatch.setattr(ply, "_WHOLE_READ_BYTES", 0)  # stream even this small body
     monkeypatch.setattr(ply, "_BLOCK_BYTES", 1000)  # 4 records per block, a partial last block
     s = random_splats(1001, 3, seed=7)
     ply.write(s, tmp_path / "a.ply")
@@ -174,6 +175,58 @@ def test_extra_properties_and_mixed_types(tmp_path):
     types = {"x": "double", "y": "double", "z": "double", "f_rest_4": "double", "red": "uchar", "label": "int"}
     write_custom(tmp_path / "mixed.ply", cols, types=types)
     assert_same(s, ply.read(tmp_path / "mixed.ply"))
+
+
+def test_write_extra_properties_round_trip(tmp_path):
+    s = random_splats(300, 2, seed=30)
+    labels = np.arange(300) % 5 - 2
+    weight = np.linspace(0, 1, 300)
+    path = tmp_path / "labelled.ply"
+    ply.write(s, path, extra={"cluster": torch.as_tensor(labels), "weight": weight})
+    assert_same(s, ply.read(path))
+    extra = ply.read_extra(path)
+    assert list(extra) == ["cluster", "weight"]
+    assert extra["cluster"].dtype == np.int32 and np.array_equal(extra["cluster"], labels)
+    np.testing.assert_array_equal(extra["weight"], weight.astype(np.float32))
+    assert ply.read_extra(path, ["weight"]).keys() == {"weight"}
+    with pytest.raises(SplatFormatError, match="'segment'"):
+        ply.read_extra(path, ["segment"])
+    plain = tmp_path / "plain.ply"
+    ply.write(s, plain)
+    assert ply.read_extra(plain) == {}
+    header_lines = len("property int cluster\n") + len("property float weight\n")
+    assert path.stat().st_size == plain.stat().st_size + header_lines + 300 * 8
+
+
+def test_write_extra_spans_blocks(tmp_path, monkeypatch):
+    monkeypatch.setattr(ply, "_BLOCK_BYTES", 2048)
+    s = random_splats(1001, 3, seed=31)
+    ply.write(s, tmp_path / "a.ply", extra={"id": np.arange(1001)})
+    assert_same(s, ply.read(tmp_path / "a.ply"))
+    assert np.array_equal(ply.read_extra(tmp_path / "a.ply")["id"], np.arange(1001))
+
+
+@pytest.mark.parametrize("fmt", ["binary_big_endian", "ascii"])
+def test_read_extra_other_encodings(tmp_path, fmt):
+    s = random_splats(20, 0, seed=32)
+    cols = {**columns_of(s), "label": np.arange(20, dtype=np.int32), "red": np.arange(20, dtype=np.uint8)}
+    write_custom(tmp_path / "x.ply", cols, fmt=fmt, types={"label": "int", "red": "uchar"})
+    extra = ply.read_extra(tmp_path / "x.ply")
+    assert list(extra) == ["label", "red"]
+    assert extra["red"].dtype == np.uint8 and np.array_equal(extra["label"], np.arange(20))
+
+
+@pytest.mark.parametrize(("extra", "match"), [
+    ({"x": np.zeros(4)}, "identifier not among"),
+    ({"bad name": np.zeros(4)}, "identifier"),
+    ({"label": np.zeros(3)}, r"shape \(4,\)"),
+    ({"label": np.array(["a", "b", "c", "d"])}, "numeric"),
+    ({"label": np.full(4, 2**40)}, "int32 range"),
+])
+def test_write_extra_rejects_bad_columns(tmp_path, extra, match):
+    with pytest.raises(ValueError, match=match):
+        ply.write(random_splats(4, 0, seed=33), tmp_path / "bad.ply", extra=extra)
+    assert not (tmp_path / "bad.ply").exists()
 
 
 def test_integer_typed_values_convert(tmp_path):

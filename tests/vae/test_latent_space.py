@@ -232,15 +232,9 @@ def test_cluster_features_position_weight():
     assert ls.cluster_features(f, pos, 0.0).shape == (100, 6)
 
 
-def test_ply_with_labels_round_trip_and_false_colour(tmp_path):
+def test_false_colour(tmp_path):
     s = gaussians(30, sh_degree=3)
     labels = torch.arange(30) % 3
-    ls.write_ply_with_labels(s, labels, tmp_path / "c.ply")
-    back = sf.load(tmp_path / "c.ply")
-    assert torch.allclose(back.sh, s.sh) and torch.allclose(back.quats, s.quats) and torch.equal(back.means, s.means)
-    assert (ls.read_ply_labels(tmp_path / "c.ply") == labels.numpy()).all()
-    with pytest.raises(ls.LatentSpaceError):
-        ls.read_ply_labels(tmp_path / "c.ply", "segment")
     fc = ls.false_colour(s, labels)
     assert fc.sh_degree == 0
     assert torch.allclose(sh_to_rgb(fc.sh[:, 0]), torch.tensor(ls.PALETTE)[labels], atol=1e-6)

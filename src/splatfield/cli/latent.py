@@ -228,8 +228,9 @@ def _write_cluster_outputs(out: Path, splats, truth, labels: dict, width: int, h
     from .. import save
     from ..camera import orbit_cameras
     from ..imageio import contact_sheet, save_image
+    from ..io import ply
     from ..render import render
-    from ..vae.latent_space import false_colour, write_ply_with_labels
+    from ..vae.latent_space import false_colour
 
     out.mkdir(parents=True, exist_ok=True)
     save(splats, out / "composite.ply")
@@ -237,7 +238,7 @@ def _write_cluster_outputs(out: Path, splats, truth, labels: dict, width: int, h
     panels, names = [], []
     for name, lab in [("truth", {"features": truth})] + list(labels.items()):
         if name != "truth":
-            write_ply_with_labels(splats, lab["features"], out / f"clusters_{name}.ply")
+            ply.write(splats, out / f"clusters_{name}.ply", extra={"cluster": lab["features"]})
         for key, value in lab.items():
             panels.append(render(false_colour(splats, value), cam).rgb.clamp(0, 1))
             names.append(name if key == "features" else f"{name} +position")

@@ -14,6 +14,7 @@ byte-identical. An opacity of exactly 1 (logit +inf) is written as the float ``i
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 
 import numba
@@ -33,11 +34,12 @@ _REQUIRED = (
 )
 _DEGREE_OF_REST_COUNT = {0: 0, 9: 1, 24: 2, 45: 3}
 
-# Records are de-interleaved in blocks of this many bytes: small enough to stay in cache and to keep the
-# loader's memory at about the size of the result, large enough that per-block overhead is negligible.
+# Large bodies are de-interleaved in blocks of this many bytes: small enough to keep the loader's memory at
+# about the size of the result, large enough that per-block overhead is negligible.
 _BLOCK_BYTES = 1 << 20
-# Files of fewer blocks are read on the calling thread: starting the prefetch thread would cost more.
-_PREFETCH_MIN_BLOCKS = 8
+# Bodies up to this size are read with one system call and de-interleaved in one parallel pass: the extra
+# buffer is small in absolute terms, and one pass beats per-block dispatch on typical scene files.
+_WHOLE_READ_BYTES = 32 << 20
 
 def property_names(sh_degree: int) -> list[str]:
     """Vertex property names of graphdeco's layout for ``sh_degree``, in file order."""
@@ -79,7 +81,7 @@ def _source_columns(vertex: PlyElement, path: str) -> tuple[int, dict[str, list[
     return degree, columns
 
 
-@numba.njit(nogil=True, cache=True)
+@numba.njit(nogil=True, cache=True, parallel=True)
 def _scatter(table, start, means_cols, quat_cols, scale_cols, opacity_col, sh_cols,
              means, quats, log_scales, opacity, sh):  # pragma: no cover - compiled
     """Copy the rows of a (rows, P) float32 table into rows ``start..`` of the outputs in one pass.
@@ -88,7 +90,7 @@ def _scatter(table, start, means_cols, quat_cols, scale_cols, opacity_col, sh_co
     so valid files need no second pass; ``v - v != 0`` is true exactly for NaN and +-Inf.
     """
     bad = 0
-    for r in range(table.shape[0]):
+    for r in numba.prange(table.shape[0]):
         i = start + r
         nonfinite = False
         for j in range(3):
@@ -228,9 +230,10 @@ def read(path: str | os.PathLike, device: str | torch.device = "cpu", dtype: tor
 def _read_binary(f, offset: int, vertex: PlyElement, fill, path: str) -> None:
     """Read the vertex records block by block, a helper thread reading the next block while ``fill`` runs."""
     n, itemsize = vertex.count, vertex.itemsize
-    rows = min(n, max(1, _BLOCK_BYTES // itemsize))
+    whole = n * itemsize <= _WHOLE_READ_BYTES
+    rows = n if whole else max(1, _BLOCK_BYTES // itemsize)
     n_blocks = -(-n // rows) if n else 0
-    prefetch = n_blocks >= _PREFETCH_MIN_BLOCKS
+    prefetch = not whole
     buffers = [np.empty(rows * itemsize, dtype=np.uint8) for _ in range(2 if prefetch else 1)]
     as_table = _table_maker(vertex)
 
@@ -256,17 +259,43 @@ def _read_binary(f, offset: int, vertex: PlyElement, fill, path: str) -> None:
             fill(table, index * rows)
 
 
-def write(splats: Splats, path: str | os.PathLike, sh_degree: int | None = None) -> None:
+def _extra_columns(extra: Mapping[str, np.ndarray | torch.Tensor] | None, n: int,
+                   taken: list[str]) -> dict[str, np.ndarray]:
+    """Validated extra vertex properties: (N,) arrays as little-endian float32 or int32."""
+    columns: dict[str, np.ndarray] = {}
+    for name, values in (extra or {}).items():
+        if not name.isidentifier() or name in taken:
+            raise ValueError(f"extra property name {name!r} must be an identifier not among the splat properties")
+        v = np.asarray(values.detach().cpu() if isinstance(values, torch.Tensor) else values)
+        if v.shape != (n,):
+            raise ValueError(f"extra property {name!r} needs shape ({n},), got {v.shape}")
+        if v.dtype.kind in "biu":
+            if v.size and (v.min() < np.iinfo(np.int32).min or v.max() > np.iinfo(np.int32).max):
+                raise ValueError(f"extra property {name!r} has values outside the int32 range")
+            columns[name] = v.astype("<i4")
+        elif v.dtype.kind == "f":
+            columns[name] = v.astype("<f4")
+        else:
+            raise ValueError(f"extra property {name!r} must be numeric, got dtype {v.dtype}")
+    return columns
+
+
+def write(splats: Splats, path: str | os.PathLike, sh_degree: int | None = None,
+          extra: Mapping[str, np.ndarray | torch.Tensor] | None = None) -> None:
     """Write ``splats`` in graphdeco-inria's PLY layout (float32, binary little-endian), atomically.
 
     Args:
         splats: the splats; any device or floating dtype (stored as float32).
         path: destination; replaced only once the whole file is written.
         sh_degree: SH degree to store (truncating or zero-padding); default the splats' own degree.
+        extra: per-splat properties appended after graphdeco's (name -> (N,) array; integers are stored
+            as ``int``, floats as ``float``), e.g. cluster labels; read them back with :func:`read_extra`.
+            Readers that go by property name ignore them.
 
     Raises:
         SplatValidationError: the splats hold NaN, Inf outside opacity, or zero-length quaternions
             (checked before anything is written).
+        ValueError: an extra property with a bad name, shape or type.
     """
     s = splats.detach().to("cpu", torch.float32)
     if sh_degree is not None:
@@ -274,9 +303,12 @@ def write(splats: Splats, path: str | os.PathLike, sh_degree: int | None = None)
     s.validate()
     names = property_names(s.sh_degree)
     n = len(s)
+    extras = _extra_columns(extra, n, names)
+    ply_type = {"<i4": "int", "<f4": "float"}
     header = "".join(
         ["ply\n", "format binary_little_endian 1.0\n", f"element vertex {n}\n"]
         + [f"property float {name}\n" for name in names]
+        + [f"property {ply_type[v.dtype.str]} {name}\n" for name, v in extras.items()]
         + ["end_header\n"]
     ).encode("ascii")
 
@@ -284,8 +316,9 @@ def write(splats: Splats, path: str | os.PathLike, sh_degree: int | None = None)
     opacity, sh = s.opacity_logits.numpy(), s.sh.numpy()
     per_channel = sh.shape[1] - 1
     rest = 9 + 3 * per_channel
-    rows = max(1, _BLOCK_BYTES // (4 * len(names)))
+    rows = max(1, _BLOCK_BYTES // (4 * (len(names) + len(extras))))
     buf = np.zeros((min(rows, max(n, 1)), len(names)), dtype="<f4")  # normals stay zero
+    record = np.dtype([(name, "<f4") for name in names] + [(name, v.dtype) for name, v in extras.items()])
     with atomic_write(path) as f:
         f.write(header)
         for start in range(0, n, rows):
@@ -298,7 +331,57 @@ def write(splats: Splats, path: str | os.PathLike, sh_degree: int | None = None)
             b[:, rest] = opacity[start:stop]
             b[:, rest + 1 : rest + 4] = log_scales[start:stop]
             b[:, rest + 4 : rest + 8] = quats[start:stop]
-            f.write(b)
+            if not extras:
+                f.write(b)
+                continue
+            rec = np.empty(stop - start, dtype=record)
+            for i, name in enumerate(names):
+                rec[name] = b[:, i]
+            for name, v in extras.items():
+                rec[name] = v[start:stop]
+            f.write(rec.tobytes())
 
 
-__all__ = ["property_names", "read", "write"]
+def read_extra(path: str | os.PathLike, names: Sequence[str] | None = None) -> dict[str, np.ndarray]:
+    """Vertex properties of a PLY file other than the splat's own (e.g. labels written with ``extra``).
+
+    Args:
+        path: a PLY file (binary or ASCII).
+        names: the properties wanted; default every property that is not a graphdeco splat property.
+
+    Returns:
+        name -> (N,) array in the file's type (native byte order).
+
+    Raises:
+        SplatFormatError: not a readable PLY file, no vertex element, or a requested property is missing.
+    """
+    path = os.fspath(path)
+    with open(path, "rb") as f:
+        header = read_header(f)
+        vertex = header.element("vertex")
+        if vertex is None:
+            raise SplatFormatError(f"{path}: the PLY file has no vertex element")
+        present = vertex.property_names
+        own = set(property_names(3))
+        wanted = list(names) if names is not None else [p for p in present if p not in own]
+        missing = [p for p in wanted if p not in present]
+        if missing:
+            raise SplatFormatError(f"{path}: no vertex properties {', '.join(map(repr, missing))}")
+        if header.is_binary:
+            if vertex.has_lists:
+                raise SplatFormatError(f"{path}: the vertex element has list properties, which splats do not use")
+            offset = header.data_offset("vertex")
+            need = offset + vertex.count * vertex.itemsize
+            size = os.fstat(f.fileno()).st_size
+            if size < need:
+                raise SplatFormatError(f"{path}: truncated: the vertex element needs {need} bytes, the file has {size}")
+            f.seek(offset)
+            records = np.frombuffer(f.read(vertex.count * vertex.itemsize), dtype=vertex.dtype, count=vertex.count)
+            return {p: records[p].astype(records[p].dtype.newbyteorder("=")) for p in wanted}
+        table = _read_ascii(f, header, vertex, path)
+        index = {p: i for i, p in enumerate(present)}
+        kinds = {p.name: p.dtype for p in vertex.properties}
+        return {p: table[:, index[p]].astype(kinds[p].newbyteorder("=")) for p in wanted}
+
+
+__all__ = ["property_names", "read", "read_extra", "write"]

@@ -29,7 +29,6 @@ import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -720,52 +719,6 @@ def false_colour(splats: Splats, labels: Tensor, palette: Sequence[Sequence[floa
     return Splats(splats.means, splats.quats, splats.log_scales, splats.opacity_logits, rgb_to_sh(colours)[:, None, :])
 
 
-def write_ply_with_labels(splats: Splats, labels: Tensor | np.ndarray, path: str | Path,
-                          name: str = "cluster") -> None:
-    """graphdeco-layout PLY (as ``splatfield.io.ply.write``) plus one ``property int <name>`` per vertex.
-
-    Readers that go by property name (ours, splat-transform, SuperSplat) ignore the extra property.
-    """
-    from .._atomic import atomic_write
-    from ..io.ply import property_names
-
-    s = splats.detach().to("cpu", torch.float32)
-    s.validate()
-    labels = np.asarray(labels.cpu() if isinstance(labels, Tensor) else labels).astype("<i4").ravel()
-    if labels.shape != (len(s),):
-        raise LatentSpaceError(f"need one label per splat: {len(s)} splats, {labels.size} labels")
-    names = property_names(s.sh_degree)
-    rec = np.zeros(len(s), dtype=[(p, "<f4") for p in names] + [(name, "<i4")])
-    cols = {"x": s.means[:, 0], "y": s.means[:, 1], "z": s.means[:, 2], "opacity": s.opacity_logits}
-    for c in range(3):
-        cols[f"f_dc_{c}"] = s.sh[:, 0, c]
-        cols[f"scale_{c}"] = s.log_scales[:, c]
-        for j in range(s.sh.shape[1] - 1):  # f_rest is channel-major
-            cols[f"f_rest_{c * (s.sh.shape[1] - 1) + j}"] = s.sh[:, j + 1, c]
-    for c in range(4):
-        cols[f"rot_{c}"] = s.quats[:, c]
-    for p, v in cols.items():
-        rec[p] = v.numpy()
-    rec[name] = labels
-    header = "".join(["ply\n", "format binary_little_endian 1.0\n", f"element vertex {len(s)}\n"]
-                     + [f"property float {p}\n" for p in names] + [f"property int {name}\n", "end_header\n"])
-    with atomic_write(path) as f:
-        f.write(header.encode("ascii"))
-        f.write(rec.tobytes())
-
-
-def read_ply_labels(path: str | Path, name: str = "cluster") -> np.ndarray:
-    """The (N,) integer property ``name`` of a binary PLY's vertex element (e.g. from :func:`write_ply_with_labels`)."""
-    from ..io._plyheader import read_header
-
-    header = read_header(path)
-    vertex = header.element("vertex")
-    if vertex is None or name not in vertex.property_names:
-        raise LatentSpaceError(f"{path}: no vertex property {name!r}")
-    data = np.fromfile(path, dtype=vertex.dtype, count=vertex.count, offset=header.data_offset("vertex"))
-    return data[name].astype(np.int64)
-
-
 # ============================================================================================ uniqueness
 def reparameterisations(splats: Splats) -> dict[str, Splats]:
     """Other parameter vectors of the same Gaussians: same mean, covariance, opacity and (world-frame) SH.
@@ -894,6 +847,6 @@ __all__ = [
     "DEFAULT_SIGMAS", "FRAMES", "KMeansResult", "LatentSpaceError", "PALETTE", "adjusted_rand_index",
     "cluster_features", "cluster_study", "composite", "exact_w2", "false_colour", "framing_camera", "generate",
     "grid_centers", "interpolate", "interpolation_study", "kmeans", "latent_spread", "line_plot", "morph_strip",
-    "perturb", "random_pairs", "read_ply_labels", "reparameterisations", "robustness", "slerp", "smoothness",
-    "standardise", "step_distances", "theta_features", "uniqueness", "unit_frame", "write_ply_with_labels",
+    "perturb", "random_pairs", "reparameterisations", "robustness", "slerp", "smoothness",
+    "standardise", "step_distances", "theta_features", "uniqueness", "unit_frame",
 ]
