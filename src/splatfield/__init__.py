@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 from . import sh
+from ._threads import share_thread_budget
 from .camera import Camera, load_cameras, orbit_cameras, save_cameras
 from .errors import CameraFormatError, SplatfieldError, SplatFormatError, SplatValidationError
 from .io import load, save
 from .render import RenderOutput, render  # eager: binds `sf.render` to the function, not the subpackage
 from .splats import Splats
+
+share_thread_budget()
 
 __version__ = "0.1.0"
 

@@ -54,8 +54,8 @@ from numba import njit, prange
 from torch import Tensor
 
 from .errors import SplatfieldError
-from .sh import MAX_SH_DEGREE, SH_CONSTANTS, num_sh_coeffs, sh_basis, sh_basis_into
-from .splats import Splats, quat_to_rotmat, rotmat_to_quat, row_index
+from .sh import MAX_SH_DEGREE, SH_CONSTANTS_F64, num_sh_coeffs, sh_basis, sh_basis_into
+from .splats import Splats, quat_to_rotmat, quat_to_rotmat_into, rotmat_to_quat, row_index
 
 DEFAULT_N_POINTS = 144
 DEFAULT_RADIUS = 1.0
@@ -67,7 +67,6 @@ FIELD_DTYPES = (torch.float32, torch.float64)
 SH_RIDGE = 1e-8
 _CHUNK = 4096  # Gaussians per block of the torch path: bounds float64 intermediates such as the (chunk, P, 16) basis
 _BLOCK = 64  # Gaussians per parallel work item of the numba kernels: amortises scratch allocation, balances load
-_SH64 = np.array(SH_CONSTANTS, dtype=np.float64)
 _TINY64 = float(np.finfo(np.float64).tiny)
 _NORMALIZE_EPS = 1e-12  # torch.nn.functional.normalize's eps, reproduced by the kernels
 _EIG_SWEEPS = 12  # cap of the 3x3 Jacobi eigen-solver; it converges quadratically, in ~4 sweeps
@@ -258,25 +257,6 @@ def _check_template(template: Tensor) -> Tensor:
 # Work is split into blocks of _BLOCK Gaussians, each allocating its own small scratch arrays.
 
 
-@njit(cache=True, inline="always")
-def _quat_to_rot(q: np.ndarray, rot: np.ndarray) -> None:
-    """Write the rotation matrix of quaternion ``q`` (4,) = (w, x, y, z), normalised, into ``rot`` (3, 3).
-
-    Same expressions as :func:`splatfield.splats.quat_to_rotmat` (normalisation with torch's eps).
-    """
-    nrm = max(math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]), _NORMALIZE_EPS)
-    w, x, y, z = q[0] / nrm, q[1] / nrm, q[2] / nrm, q[3] / nrm
-    rot[0, 0] = 1 - 2 * (y * y + z * z)
-    rot[0, 1] = 2 * (x * y - w * z)
-    rot[0, 2] = 2 * (x * z + w * y)
-    rot[1, 0] = 2 * (x * y + w * z)
-    rot[1, 1] = 1 - 2 * (x * x + z * z)
-    rot[1, 2] = 2 * (y * z - w * x)
-    rot[2, 0] = 2 * (x * z - w * y)
-    rot[2, 1] = 2 * (y * z + w * x)
-    rot[2, 2] = 1 - 2 * (x * x + y * y)
-
-
 @njit(parallel=True, cache=True)
 def _sample_kernel(quats: np.ndarray, log_scales: np.ndarray, sh: np.ndarray, u: np.ndarray, floor: float,
                    points: np.ndarray, colors: np.ndarray) -> None:
@@ -291,7 +271,7 @@ def _sample_kernel(quats: np.ndarray, log_scales: np.ndarray, sh: np.ndarray, u:
         basis_t = np.empty((16, p))  # basis and colours of one Gaussian, point index last
         color_t = np.empty((3, p))
         for i in range(block * _BLOCK, min(n, (block + 1) * _BLOCK)):
-            _quat_to_rot(quats[i], rot)
+            quat_to_rotmat_into(quats[i, 0], quats[i, 1], quats[i, 2], quats[i, 3], rot)
             top = max(log_scales[i, 0], log_scales[i, 1], log_scales[i, 2])
             e0, e1, e2 = math.exp(log_scales[i, 0] - top), math.exp(log_scales[i, 1] - top), \
                 math.exp(log_scales[i, 2] - top)
@@ -305,7 +285,7 @@ def _sample_kernel(quats: np.ndarray, log_scales: np.ndarray, sh: np.ndarray, u:
                 for r in range(3):
                     points[i, j, r] = a0 * rot[r, 0] + a1 * rot[r, 1] + a2 * rot[r, 2]
                 nrm = max(math.sqrt(dx * dx + dy * dy + dz * dz), _NORMALIZE_EPS)
-                sh_basis_into(dx / nrm, dy / nrm, dz / nrm, k, _SH64, basis_t[:, j])
+                sh_basis_into(dx / nrm, dy / nrm, dz / nrm, k, SH_CONSTANTS_F64, basis_t[:, j])
             # sum over coefficients in order, vectorised over points: a P-long loop per term instead of
             # a 16-long dependency chain per point
             color_t[:] = 0.0
@@ -540,7 +520,7 @@ def _invert_kernel(points: np.ndarray, colors: np.ndarray, floor: float, n_coeff
                 dy = w0 * rot[1, 0] + w1 * rot[1, 1] + w2 * rot[1, 2]
                 dz = w0 * rot[2, 0] + w1 * rot[2, 1] + w2 * rot[2, 2]
                 nrm = max(math.sqrt(dx * dx + dy * dy + dz * dz), _NORMALIZE_EPS)
-                sh_basis_into(dx / nrm, dy / nrm, dz / nrm, n_coeffs, _SH64, basis_t[:, j])
+                sh_basis_into(dx / nrm, dy / nrm, dz / nrm, n_coeffs, SH_CONSTANTS_F64, basis_t[:, j])
                 for c in range(3):
                     values_t[c, j] = float(colors[i, j, c]) - 0.5
                     nonfinite += values_t[c, j] * 0.0

@@ -39,6 +39,7 @@ MAX_SH_DEGREE = 3
 # integer factors 2, 3, 4. Passed as an array of the directions' dtype, so float32 directions are evaluated
 # in float32 arithmetic exactly as torch evaluates the same expressions (bitwise equal results).
 SH_CONSTANTS = (C0, C1, *C2, *C3, 2.0, 3.0, 4.0)
+SH_CONSTANTS_F64 = np.array(SH_CONSTANTS, dtype=np.float64)  # for float64 kernels (field, renderer)
 # below this many directions the numba kernel's thread start-up costs more than torch's few small ops save
 _KERNEL_MIN_DIRS = 256
 

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
 import torch
+from numba import njit
 from torch import Tensor
 
 from .errors import SplatValidationError
@@ -34,6 +36,29 @@ def quat_to_rotmat(quats: Tensor) -> Tensor:
         ],
         dim=-1,
     ).reshape(*quats.shape[:-1], 3, 3)
+
+
+@njit(cache=True, inline="always")
+def quat_to_rotmat_into(qw: float, qx: float, qy: float, qz: float, rot: np.ndarray) -> float:
+    """Numba twin of :func:`quat_to_rotmat` for one quaternion: writes the (3, 3) matrix into ``rot``.
+
+    Same expressions and normalisation (torch's eps, 1e-12); returns the quaternion's norm, which the
+    renderer's backward pass needs. Inlined into the kernels of ``splatfield.field`` and
+    ``splatfield.render``, whose numba caches do not notice edits here: clear them after one.
+    """
+    nrm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    inv = 1.0 / max(nrm, 1e-12)
+    w, x, y, z = qw * inv, qx * inv, qy * inv, qz * inv
+    rot[0, 0] = 1.0 - 2.0 * (y * y + z * z)
+    rot[0, 1] = 2.0 * (x * y - w * z)
+    rot[0, 2] = 2.0 * (x * z + w * y)
+    rot[1, 0] = 2.0 * (x * y + w * z)
+    rot[1, 1] = 1.0 - 2.0 * (x * x + z * z)
+    rot[1, 2] = 2.0 * (y * z - w * x)
+    rot[2, 0] = 2.0 * (x * z - w * y)
+    rot[2, 1] = 2.0 * (y * z + w * x)
+    rot[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+    return nrm
 
 
 def rotmat_to_quat(rotmats: Tensor) -> Tensor:

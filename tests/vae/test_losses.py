@@ -115,6 +115,36 @@ def test_chamfer():
     assert torch.allclose(chamfer(x, y, 0.3, 2.0), brute2.amin(2).mean(1) + brute2.amin(1).mean(1), atol=1e-5)
 
 
+def test_chamfer_position_matching():
+    x, y = ellipsoid_clouds(4, 20, 6), ellipsoid_clouds(4, 25, 7)
+    assert torch.allclose(chamfer(x, x, 10.0, matching="position"), torch.zeros(4), atol=1e-6)
+    assert torch.allclose(chamfer(x, y, 3.0, matching="position"), chamfer(y, x, 3.0, matching="position"))
+    assert torch.allclose(chamfer(x, x[:, torch.randperm(20)], 3.0, matching="position"), torch.zeros(4), atol=1e-6)
+    # brute force: partner = nearest in xyz, cost = full weighted cost of that pair
+    w = torch.tensor([1, 1, 1, 3.0, 3.0, 3.0, 3.0])
+    full = ((x[:, :, None] - y[:, None]) ** 2 * w).sum(-1)
+    geo = ((x[:, :, None, :3] - y[:, None, :, :3]) ** 2).sum(-1)
+    expect = full.gather(2, geo.argmin(2, keepdim=True)).squeeze(2).mean(1) + \
+        full.gather(1, geo.argmin(1, keepdim=True)).squeeze(1).mean(1)
+    assert torch.allclose(chamfer(x, y, 3.0, matching="position"), expect, atol=1e-5)
+    # unlike joint matching, colour never changes which partner a point gets: shifting every target colour
+    # by the same amount adds exactly lam * |shift|^2 per direction
+    shifted = y.clone()
+    shifted[..., 3:6] += 0.5
+    gap = chamfer(x, shifted, 3.0, matching="position") - chamfer(x, y, 3.0, matching="position")
+    colour = ((x[:, :, None, 3:6] - y[:, None, :, 3:6]) ** 2).sum(-1)
+    new_colour = ((x[:, :, None, 3:6] - shifted[:, None, :, 3:6]) ** 2).sum(-1)
+    idx_xy, idx_yx = geo.argmin(2, keepdim=True), geo.argmin(1, keepdim=True)
+    delta = (new_colour - colour)
+    expect_gap = 3.0 * (delta.gather(2, idx_xy).squeeze(2).mean(1) + delta.gather(1, idx_yx).squeeze(1).mean(1))
+    assert torch.allclose(gap, expect_gap, atol=1e-4)
+    xr = x.clone().requires_grad_()
+    chamfer(xr, y, 3.0, matching="position").sum().backward()
+    assert torch.isfinite(xr.grad).all() and xr.grad[..., 3:].abs().sum() > 0
+    with pytest.raises(ValueError, match="matching"):
+        chamfer(x, y, matching="nearest")
+
+
 def test_kl_formula():
     mu, logvar = torch.randn(7, 5), torch.randn(7, 5)
     q = torch.distributions.Normal(mu, (0.5 * logvar).exp())

@@ -94,7 +94,7 @@ def test_overfit_a_handful_of_gaussians():
         opt.zero_grad()
         loss.backward()
         opt.step()
-        history.append(float(loss))
+        history.append(loss.item())
     assert min(history[-10:]) < 0.1 * history[0]
 
 

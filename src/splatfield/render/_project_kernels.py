@@ -13,55 +13,13 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ..sh import C0, C1, C2, C3
+from ..sh import C1, C2, C3, SH_CONSTANTS_F64, sh_basis_into
+from ..splats import quat_to_rotmat_into
 
 TILE = 16
 NEAR = 0.2
 EPS2D = 0.3
 AA_FLOOR = 1e-30  # sqrt's argument floor in the antialiasing factor (keeps its derivative finite)
-
-
-@njit(cache=True)
-def _quat_rot(qw, qx, qy, qz, rot):
-    """Rotation matrix of the normalised quaternion; returns the quaternion's norm."""
-    nrm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-    inv = 1.0 / max(nrm, 1e-12)  # torch.nn.functional.normalize's eps
-    w, x, y, z = qw * inv, qx * inv, qy * inv, qz * inv
-    rot[0, 0] = 1.0 - 2.0 * (y * y + z * z)
-    rot[0, 1] = 2.0 * (x * y - w * z)
-    rot[0, 2] = 2.0 * (x * z + w * y)
-    rot[1, 0] = 2.0 * (x * y + w * z)
-    rot[1, 1] = 1.0 - 2.0 * (x * x + z * z)
-    rot[1, 2] = 2.0 * (y * z - w * x)
-    rot[2, 0] = 2.0 * (x * z - w * y)
-    rot[2, 1] = 2.0 * (y * z + w * x)
-    rot[2, 2] = 1.0 - 2.0 * (x * x + y * y)
-    return nrm
-
-
-@njit(cache=True)
-def _sh_basis(x, y, z, n_coeffs, out):
-    """graphdeco's real SH basis (splatfield.sh.sh_basis) at a unit direction, first n_coeffs terms."""
-    out[0] = C0
-    if n_coeffs > 1:
-        out[1] = -C1 * y
-        out[2] = C1 * z
-        out[3] = -C1 * x
-    if n_coeffs > 4:
-        xx, yy, zz = x * x, y * y, z * z
-        out[4] = C2[0] * x * y
-        out[5] = C2[1] * y * z
-        out[6] = C2[2] * (2.0 * zz - xx - yy)
-        out[7] = C2[3] * x * z
-        out[8] = C2[4] * (xx - yy)
-        if n_coeffs > 9:
-            out[9] = C3[0] * y * (3.0 * xx - yy)
-            out[10] = C3[1] * x * y * z
-            out[11] = C3[2] * y * (4.0 * zz - xx - yy)
-            out[12] = C3[3] * z * (2.0 * zz - 3.0 * xx - 3.0 * yy)
-            out[13] = C3[4] * x * (4.0 * zz - xx - yy)
-            out[14] = C3[5] * z * (xx - yy)
-            out[15] = C3[6] * x * (xx - 3.0 * yy)
 
 
 @njit(cache=True)
@@ -123,7 +81,7 @@ def project_forward(means, quats, log_scales, logits, sh, n_coeffs, view, campos
         tx = view[0, 0] * mwx + view[0, 1] * mwy + view[0, 2] * mwz + view[0, 3]
         ty = view[1, 0] * mwx + view[1, 1] * mwy + view[1, 2] * mwz + view[1, 3]
         rot = np.empty((3, 3))
-        _quat_rot(float(quats[i, 0]), float(quats[i, 1]), float(quats[i, 2]), float(quats[i, 3]), rot)
+        quat_to_rotmat_into(float(quats[i, 0]), float(quats[i, 1]), float(quats[i, 2]), float(quats[i, 3]), rot)
         s0 = math.exp(float(log_scales[i, 0]))
         s1 = math.exp(float(log_scales[i, 1]))
         s2 = math.exp(float(log_scales[i, 2]))
@@ -177,7 +135,7 @@ def project_forward(means, quats, log_scales, logits, sh, n_coeffs, view, campos
         dx, dy, dz = mwx - campos[0], mwy - campos[1], mwz - campos[2]
         inv_len = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
         basis = np.empty(16)
-        _sh_basis(dx * inv_len, dy * inv_len, dz * inv_len, n_coeffs, basis)
+        sh_basis_into(dx * inv_len, dy * inv_len, dz * inv_len, n_coeffs, SH_CONSTANTS_F64, basis)
         for ch in range(3):
             v = 0.5
             for k in range(n_coeffs):
@@ -214,7 +172,7 @@ def project_backward(means, quats, log_scales, logits, sh, n_coeffs, view, campo
         tz = view[2, 0] * mwx + view[2, 1] * mwy + view[2, 2] * mwz + view[2, 3]
         qw, qx, qy, qz = float(quats[i, 0]), float(quats[i, 1]), float(quats[i, 2]), float(quats[i, 3])
         rot = np.empty((3, 3))
-        q_norm = _quat_rot(qw, qx, qy, qz, rot)
+        q_norm = quat_to_rotmat_into(qw, qx, qy, qz, rot)
         sc = np.empty(3)
         for j in range(3):
             sc[j] = math.exp(float(log_scales[i, j]))
@@ -311,7 +269,7 @@ def project_backward(means, quats, log_scales, logits, sh, n_coeffs, view, campo
         length = math.sqrt(dx * dx + dy * dy + dz * dz)
         ux, uy, uz = dx / length, dy / length, dz / length
         basis = np.empty(16)
-        _sh_basis(ux, uy, uz, n_coeffs, basis)
+        sh_basis_into(ux, uy, uz, n_coeffs, SH_CONSTANTS_F64, basis)
         bx = np.empty(16)
         by = np.empty(16)
         bz = np.empty(16)

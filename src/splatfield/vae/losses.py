@@ -56,17 +56,34 @@ def cost_matrix(x: Tensor, y: Tensor, lam: float = 1.0, opacity_weight: float | 
     return (sq + (fy * fy).sum(-1).unsqueeze(1)).clamp_min(0.0)
 
 
-def chamfer(x: Tensor, y: Tensor, lam: float = 1.0, opacity_weight: float | None = None) -> Tensor:
-    """Squared Chamfer distance under the joint cost, both directions.
+def chamfer(x: Tensor, y: Tensor, lam: float = 1.0, opacity_weight: float | None = None,
+            matching: str = "joint") -> Tensor:
+    """Squared Chamfer distance between coloured clouds, both directions.
 
     Args:
         x: (B, P, C), y: (B, Q, C).
+        lam, opacity_weight: colour / opacity weights of the cost.
+        matching: how each point finds its partner in the other cloud. ``"joint"``: the nearest under the
+            full cost ``|dx|^2 + lam |dc|^2``. ``"position"``: the nearest in xyz, then the full cost of that
+            pair, i.e. geometry Chamfer plus the colour error at the matched surface point. With
+            ``"joint"`` and a large ``lam`` a target point may pick a distant predicted point of better
+            colour, which bends the geometry gradients; ``"position"`` keeps geometry and colour decoupled.
 
     Returns:
-        (B,) ``mean_i min_j C_ij + mean_j min_i C_ij``; zero for identical clouds, symmetric in x, y.
+        (B,) ``mean_i C_i,m(i) + mean_j C_m(j),j``; zero for identical clouds, symmetric in x, y.
     """
-    c = cost_matrix(x, y, lam, opacity_weight)
-    return c.amin(2).mean(1) + c.amin(1).mean(1)
+    if matching == "joint":
+        c = cost_matrix(x, y, lam, opacity_weight)
+        return c.amin(2).mean(1) + c.amin(1).mean(1)
+    if matching != "position":
+        raise ValueError(f"matching must be 'joint' or 'position', got {matching!r}")
+    with torch.no_grad():
+        d = torch.cdist(x[..., :3], y[..., :3])
+        to_y, to_x = d.argmin(2), d.argmin(1)  # (B, P) into y, (B, Q) into x
+    fx = weighted_features(x, lam, opacity_weight)
+    fy = weighted_features(y, lam, opacity_weight)
+    gather = lambda f, idx: torch.gather(f, 1, idx.unsqueeze(-1).expand(-1, -1, f.shape[-1]))  # noqa: E731
+    return (fx - gather(fy, to_y)).pow(2).sum(-1).mean(1) + (fy - gather(fx, to_x)).pow(2).sum(-1).mean(1)
 
 
 def epsilon_schedule(diameter2: float, blur: float, scaling: float) -> list[float]:
@@ -233,7 +250,7 @@ def make_loss(name: str, **kw: float | int | bool | str | None) -> ReconLoss:
     """Select a reconstruction loss by name.
 
     Names: ``"w2"`` / ``"sinkhorn"`` (kwargs of :func:`sinkhorn_w2`), ``"chamfer"`` (``lam``,
-    ``opacity_weight``), ``"theta_mse"`` (none).
+    ``opacity_weight``, ``matching``), ``"theta_mse"`` (none).
     """
     if name in ("w2", "sinkhorn"):
         def fn(a: Tensor, b: Tensor) -> Tensor:

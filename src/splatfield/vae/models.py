@@ -58,14 +58,22 @@ class _TemplateMLP(nn.Module):
         return self.body(self.point_in(points) + self.latent_in(z).unsqueeze(1))
 
 
+def _squeeze_conv_weights(state_dict: dict, prefix: str, *args: object) -> None:
+    """Checkpoints from before the encoder used Linear layers store (out, in, 1) Conv1d weights."""
+    for key, value in state_dict.items():
+        if key.startswith(prefix + "point_net.") and key.endswith(".weight") and value.ndim == 3:
+            state_dict[key] = value.squeeze(-1)
+
+
 class SFVAE(nn.Module):
     """Submanifold-field VAE: PointNet encoder, sphere-template decoders g_c (geometry), g_f (colour).
 
     Args:
         latent_dim: D.
         n_points: P, the number of template / cloud points.
-        encoder_widths: per-point Conv1d widths after the 7 input channels (BatchNorm + activation each),
-            followed by a max-pool and linear heads for mean and log-variance.
+        encoder_widths: per-point layer widths after the 7 input channels (shared linear map, BatchNorm over
+            all points of the batch, activation), followed by a max-pool and linear heads for mean and
+            log-variance.
         decoder_width, decoder_depth: hidden width and number of hidden layers of g_c and g_f.
         sh_degree: SH degree of the fields it was trained on (recorded only: the architecture is the same
             for every degree, the colour values of the field depend on it).
@@ -103,9 +111,11 @@ class SFVAE(nn.Module):
         layers: list[nn.Module] = []
         c_in = 7
         for w in encoder_widths:
-            layers += [nn.Conv1d(c_in, w, 1), nn.BatchNorm1d(w), _activation(activation)]
+            layers += [nn.Linear(c_in, w), nn.BatchNorm1d(w), _activation(activation)]
             c_in = w
+        # Linear on (B*P, C) rows is PointNet's 1x1 Conv1d without the layout copies (1.5x faster on CPU).
         self.point_net = nn.Sequential(*layers)
+        self._register_load_state_dict_pre_hook(_squeeze_conv_weights)
         self.head_mu = nn.Linear(c_in, latent_dim)
         self.head_logvar = nn.Linear(c_in, latent_dim)
         # Persistent buffer: a checkpoint keeps its template even if sphere_template's layout changes.
@@ -124,7 +134,8 @@ class SFVAE(nn.Module):
 
     def encode(self, cloud: Tensor) -> tuple[Tensor, Tensor]:
         """cloud (B, P, 7) -> mu (B, D), logvar (B, D)."""
-        h = self.point_net(cloud.transpose(1, 2)).amax(2)  # (B, width): permutation-invariant max-pool
+        b, p, c = cloud.shape
+        h = self.point_net(cloud.reshape(b * p, c)).reshape(b, p, -1).amax(1)  # permutation-invariant max-pool
         return self.head_mu(h), self.head_logvar(h).clamp(*LOGVAR_RANGE)
 
     def decode(self, z: Tensor) -> Tensor:

@@ -55,7 +55,8 @@ class TrainConfig:
     match the SF-VAE's parameter count), ``param_depth`` (ParamVAE), ``activation``.
 
     Loss: ``loss`` is the field loss ("w2", "chamfer", or "none": ParamVAE on theta only), with colour
-    weight ``lam`` (``opacity_weight``: None = ``lam``) and, for "w2", ``blur``, ``debias``, ``scaling``,
+    weight ``lam`` (``opacity_weight``: None = ``lam``); for "chamfer", ``matching`` ("joint" or
+    "position", see :func:`splatfield.vae.losses.chamfer`); for "w2", ``blur``, ``debias``, ``scaling``,
     ``sinkhorn_iters`` (per epsilon stage), ``sinkhorn_final_iters``. ``theta_weight`` weighs the
     ParamVAE's parameter-space MSE (ignored by the SF-VAE). ``beta`` weighs the KL term.
 
@@ -83,6 +84,7 @@ class TrainConfig:
     loss: str = "w2"
     lam: float = 1.0
     opacity_weight: float | None = None
+    matching: str = "joint"
     blur: float = 0.02
     debias: bool = True
     scaling: float = 0.5
@@ -125,6 +127,8 @@ class TrainConfig:
             raise ValueError(f"model must be 'sfvae' or 'param', got {self.model!r}")
         if self.loss not in ("w2", "chamfer", "none"):
             raise ValueError(f"loss must be 'w2', 'chamfer' or 'none', got {self.loss!r}")
+        if self.matching not in ("joint", "position"):
+            raise ValueError(f"matching must be 'joint' or 'position', got {self.matching!r}")
         if self.model == "sfvae" and self.loss == "none":
             raise ValueError("the SF-VAE needs a field loss ('w2' or 'chamfer')")
         if self.model == "param" and self.loss == "none" and self.theta_weight <= 0:
@@ -171,7 +175,7 @@ class TrainConfig:
         if self.loss == "none":
             return None
         if self.loss == "chamfer":
-            return make_loss("chamfer", lam=self.lam, opacity_weight=self.opacity_weight)
+            return make_loss("chamfer", lam=self.lam, opacity_weight=self.opacity_weight, matching=self.matching)
         return make_loss("w2", lam=self.lam, opacity_weight=self.opacity_weight, blur=self.blur,
                          debias=self.debias, scaling=self.scaling, iters_per_stage=self.sinkhorn_iters,
                          final_iters=self.sinkhorn_final_iters)
