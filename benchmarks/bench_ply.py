@@ -77,7 +77,7 @@ def _peak_memory(reader: str, path: Path, tiny: Path) -> int:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=5, help="reads per reader and file (median reported)")
+    parser.add_argument("--runs", type=int, default=21, help="reads per reader and file (median reported)")
     parser.add_argument("--splats", type=int, default=1_000_000, help="splats in the generated SH-3 file")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a markdown table")
     args = parser.parse_args()

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, lru_cache
 from typing import BinaryIO
 
 import numpy as np
@@ -74,7 +74,7 @@ class PlyElement:
         """Packed structured dtype of one record; raises SplatFormatError for elements with list properties."""
         if self.has_lists:
             raise SplatFormatError(f"PLY element {self.name!r} has list properties: records have no fixed size")
-        return np.dtype([(p.name, p.dtype) for p in self.properties])
+        return _record_dtype(self.properties)
 
     @cached_property
     def itemsize(self) -> int:
@@ -126,15 +126,38 @@ class PlyHeader:
         return offset
 
 
+@lru_cache(maxsize=64)
+def _record_dtype(properties: tuple[PlyProperty, ...]) -> np.dtype:
+    return np.dtype([(p.name, p.dtype) for p in properties])
+
+
+@lru_cache(maxsize=1024)
+def _parse_property(order: str, tokens: tuple[str, ...]) -> PlyProperty | str:
+    """The property of a ``property ...`` line's tokens, or why they are malformed.
+
+    Memoised: every splat file repeats the same few dozen property lines.
+    """
+    if tokens[:1] == ("list",):
+        if len(tokens) != 4:
+            return "expected 'property list COUNT_TYPE ITEM_TYPE NAME'"
+        count_dtype, item_dtype = _DTYPES.get((order, tokens[1])), _DTYPES.get((order, tokens[2]))
+        if count_dtype is None or item_dtype is None:
+            return _unknown_type(tokens[1] if count_dtype is None else tokens[2])
+        if count_dtype.kind == "f":
+            return "list count type must be an integer type"
+        return PlyProperty(tokens[3], item_dtype, count_dtype)
+    if len(tokens) != 2:
+        return "expected 'property TYPE NAME'"
+    dtype = _DTYPES.get((order, tokens[0]))
+    return _unknown_type(tokens[0]) if dtype is None else PlyProperty(tokens[1], dtype)
+
+
+def _unknown_type(type_name: str) -> str:
+    return f"unknown type {type_name!r} (known: {', '.join(PLY_TYPES)})"
+
+
 def _parse_error(line_no: int, line: str, why: str) -> SplatFormatError:
     return SplatFormatError(f"malformed PLY header, line {line_no} {line!r}: {why}")
-
-
-def _ply_dtype(type_name: str, order: str, line_no: int, line: str) -> np.dtype:
-    dtype = _DTYPES.get((order, type_name))
-    if dtype is None:
-        raise _parse_error(line_no, line, f"unknown type {type_name!r} (known: {', '.join(PLY_TYPES)})")
-    return dtype
 
 
 def _header_end(buf: bytes) -> int | None:
@@ -202,17 +225,9 @@ def parse_header(buf: bytes) -> PlyHeader:
             if not elements:
                 raise _parse_error(line_no, line, "property before any element")
             props = elements[-1][2]
-            if tokens[:1] == ["list"]:
-                if len(tokens) != 4:
-                    raise _parse_error(line_no, line, "expected 'property list COUNT_TYPE ITEM_TYPE NAME'")
-                count_dtype = _ply_dtype(tokens[1], order, line_no, line)
-                if count_dtype.kind == "f":
-                    raise _parse_error(line_no, line, "list count type must be an integer type")
-                prop = PlyProperty(tokens[3], _ply_dtype(tokens[2], order, line_no, line), count_dtype)
-            else:
-                if len(tokens) != 2:
-                    raise _parse_error(line_no, line, "expected 'property TYPE NAME'")
-                prop = PlyProperty(tokens[1], _ply_dtype(tokens[0], order, line_no, line))
+            prop = _parse_property(order, tuple(tokens))
+            if isinstance(prop, str):
+                raise _parse_error(line_no, line, prop)
             if prop.name in names_seen:
                 raise _parse_error(line_no, line, f"duplicate property {prop.name!r} in element {elements[-1][0]!r}")
             names_seen.add(prop.name)

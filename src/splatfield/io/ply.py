@@ -14,6 +14,7 @@ byte-identical. An opacity of exactly 1 (logit +inf) is written as the float ``i
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 
@@ -51,9 +52,17 @@ def property_names(sh_degree: int) -> list[str]:
     )
 
 
-def _source_columns(vertex: PlyElement, path: str) -> tuple[int, dict[str, list[int]]]:
-    """SH degree and, per output field, the vertex property index of each of its (flattened) columns."""
+# Column maps by property-name tuple: files from one writer share a layout, so a load skips rebuilding it.
+_COLUMNS_CACHE: dict[tuple[str, ...], tuple[int, tuple[np.ndarray, ...]]] = {}
+
+
+def _source_columns(vertex: PlyElement, path: str) -> tuple[int, tuple[np.ndarray, ...]]:
+    """SH degree and, per output field (means, quats, log_scales, opacity_logits, sh), the vertex property
+    index of each of its (flattened) columns."""
     names = vertex.property_names
+    cached = _COLUMNS_CACHE.get(names)
+    if cached is not None:
+        return cached
     index = {name: i for i, name in enumerate(names)}
     missing = [name for name in _REQUIRED if name not in index]
     if missing:
@@ -71,14 +80,17 @@ def _source_columns(vertex: PlyElement, path: str) -> tuple[int, dict[str, list[
     for k in range(num_sh_coeffs(degree)):
         for c in range(3):
             sh.append(index[f"f_dc_{c}"] if k == 0 else index[f"f_rest_{c * per_channel + k - 1}"])
-    columns = {
-        "means": [index[n] for n in ("x", "y", "z")],
-        "quats": [index[f"rot_{i}"] for i in range(4)],
-        "log_scales": [index[f"scale_{i}"] for i in range(3)],
-        "opacity_logits": [index["opacity"]],
-        "sh": sh,
-    }
-    return degree, columns
+    columns = (
+        [index[n] for n in ("x", "y", "z")],
+        [index[f"rot_{i}"] for i in range(4)],
+        [index[f"scale_{i}"] for i in range(3)],
+        [index["opacity"]],
+        sh,
+    )
+    if len(_COLUMNS_CACHE) >= 64:
+        _COLUMNS_CACHE.clear()
+    result = _COLUMNS_CACHE[names] = (degree, tuple(np.asarray(c, dtype=np.int64) for c in columns))
+    return result
 
 
 @numba.njit(nogil=True, cache=True, parallel=True)
@@ -204,7 +216,7 @@ def read(path: str | os.PathLike, device: str | torch.device = "cpu", dtype: tor
         # numpy views sharing memory with the tensors: filling them fills the result without copies.
         outputs = [t.numpy() for t in tensors.values()]
         outputs[-1] = outputs[-1].reshape(n, 3 * k)
-        cols = [np.asarray(columns[name], dtype=np.int64) for name in tensors]
+        cols = columns
         invalid_rows = 0
 
         def fill(block_table: np.ndarray, start: int) -> None:
@@ -227,6 +239,21 @@ def read(path: str | os.PathLike, device: str | torch.device = "cpu", dtype: tor
     return splats if (torch.device(device), dtype) == (torch.device("cpu"), torch.float32) else splats.to(device, dtype)
 
 
+_SCRATCH = threading.local()
+
+
+def _scratch(nbytes: int) -> np.ndarray:
+    """A reusable per-thread read buffer of at least ``nbytes`` (at most _WHOLE_READ_BYTES are kept).
+
+    A fresh multi-MB buffer per load is a fresh mmap whose pages fault in on first write; on small scenes
+    that costs as much as the whole de-interleave, so repeated loads reuse one buffer.
+    """
+    buf = getattr(_SCRATCH, "buffer", None)
+    if buf is None or buf.size < nbytes:
+        buf = _SCRATCH.buffer = np.empty(nbytes, dtype=np.uint8)
+    return buf[:nbytes]
+
+
 def _read_binary(f, offset: int, vertex: PlyElement, fill, path: str) -> None:
     """Read the vertex records block by block, a helper thread reading the next block while ``fill`` runs."""
     n, itemsize = vertex.count, vertex.itemsize
@@ -234,7 +261,7 @@ def _read_binary(f, offset: int, vertex: PlyElement, fill, path: str) -> None:
     rows = n if whole else max(1, _BLOCK_BYTES // itemsize)
     n_blocks = -(-n // rows) if n else 0
     prefetch = not whole
-    buffers = [np.empty(rows * itemsize, dtype=np.uint8) for _ in range(2 if prefetch else 1)]
+    buffers = [_scratch(rows * itemsize)] if whole else [np.empty(rows * itemsize, np.uint8) for _ in range(2)]
     as_table = _table_maker(vertex)
 
     def read_block(index: int) -> np.ndarray:
