@@ -81,6 +81,32 @@ def test_sfvae_shapes_and_modes():
     assert torch.allclose(m.encode(x[:, torch.randperm(96)])[0], m.encode(x)[0], atol=1e-5)
 
 
+@pytest.mark.parametrize("pooling", ["max", "max+mean"])
+def test_sfvae_pooling_is_permutation_invariant(pooling):
+    m = tiny_sfvae(pooling=pooling).eval()
+    x = torch.randn(4, 96, 7)
+    mu, _ = m.encode(x)
+    assert mu.shape == (4, 8)
+    assert torch.allclose(m.encode(x[:, torch.randperm(96)])[0], mu, atol=1e-5)
+    assert m.head_mu.in_features == (64 if pooling == "max+mean" else 32)
+    m2 = model_from_config(json.loads(json.dumps(m.config))).eval()
+    m2.load_state_dict(m.state_dict())
+    assert torch.equal(m2.encode(x)[0], mu)
+    with pytest.raises(ValueError, match="pooling"):
+        tiny_sfvae(pooling="sum")
+
+
+def test_sfvae_loads_conv1d_checkpoints():
+    m = tiny_sfvae().eval()
+    legacy = {k: (v.unsqueeze(-1) if k.startswith("point_net.") and k.endswith(".weight") and v.ndim == 2 else v)
+              for k, v in m.state_dict().items()}
+    assert legacy["point_net.0.weight"].ndim == 3
+    m2 = tiny_sfvae().eval()
+    m2.load_state_dict(legacy)
+    x = torch.randn(3, 96, 7)
+    assert torch.equal(m2.encode(x)[0], m.encode(x)[0])
+
+
 def test_config_round_trip():
     for m in (tiny_sfvae(sh_degree=3, activation="silu"), ParamVAE(sh_degree=3, latent_dim=8, hidden_width=40)):
         cfg = json.loads(json.dumps(m.config))

@@ -79,6 +79,10 @@ class SFVAE(nn.Module):
             for every degree, the colour values of the field depend on it).
         activation: "relu", "silu" or "gelu".
         detach_points: feed g_f the decoded points detached, so the colour loss never bends geometry.
+        pooling: "max" (PointNet's max-pool) or "max+mean" (max- and mean-pooled features side by side).
+            The mean keeps quantities spread evenly over the cloud, such as a field's colour and opacity,
+            linear in the pooled vector; with the max-pool alone the encoder was measured to carry DC colour
+            no better than a linear probe's MAE 0.025 (see docs/VAE.md).
 
     ``forward`` input / output: clouds (B, P, 7) = xyz, rgb, opacity.
     """
@@ -95,14 +99,17 @@ class SFVAE(nn.Module):
         sh_degree: int = 0,
         activation: str = "relu",
         detach_points: bool = True,
+        pooling: str = "max",
     ) -> None:
         super().__init__()
         num_sh_coeffs(sh_degree)
+        if pooling not in ("max", "max+mean"):
+            raise ValueError(f"pooling must be 'max' or 'max+mean', got {pooling!r}")
         self._config = {
             "kind": self.kind, "latent_dim": latent_dim, "n_points": n_points,
             "encoder_widths": list(encoder_widths), "decoder_width": decoder_width,
             "decoder_depth": decoder_depth, "sh_degree": sh_degree, "activation": activation,
-            "detach_points": detach_points,
+            "detach_points": detach_points, "pooling": pooling,
         }
         self.latent_dim = latent_dim
         self.n_points = n_points
@@ -116,8 +123,10 @@ class SFVAE(nn.Module):
         # Linear on (B*P, C) rows is PointNet's 1x1 Conv1d without the layout copies (1.5x faster on CPU).
         self.point_net = nn.Sequential(*layers)
         self._register_load_state_dict_pre_hook(_squeeze_conv_weights)
-        self.head_mu = nn.Linear(c_in, latent_dim)
-        self.head_logvar = nn.Linear(c_in, latent_dim)
+        self.pooling = pooling
+        pooled = 2 * c_in if pooling == "max+mean" else c_in
+        self.head_mu = nn.Linear(pooled, latent_dim)
+        self.head_logvar = nn.Linear(pooled, latent_dim)
         # Persistent buffer: a checkpoint keeps its template even if sphere_template's layout changes.
         self.register_buffer("template", sphere_template(n_points).float())
         self.g_c = _TemplateMLP(latent_dim, decoder_width, decoder_depth, 3, activation)
@@ -135,7 +144,8 @@ class SFVAE(nn.Module):
     def encode(self, cloud: Tensor) -> tuple[Tensor, Tensor]:
         """cloud (B, P, 7) -> mu (B, D), logvar (B, D)."""
         b, p, c = cloud.shape
-        h = self.point_net(cloud.reshape(b * p, c)).reshape(b, p, -1).amax(1)  # permutation-invariant max-pool
+        h = self.point_net(cloud.reshape(b * p, c)).reshape(b, p, -1)
+        h = torch.cat([h.amax(1), h.mean(1)], 1) if self.pooling == "max+mean" else h.amax(1)  # permutation-invariant
         return self.head_mu(h), self.head_logvar(h).clamp(*LOGVAR_RANGE)
 
     def decode(self, z: Tensor) -> Tensor:

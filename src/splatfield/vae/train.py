@@ -51,7 +51,7 @@ class TrainConfig:
     """Everything that defines a training run; flat fields so each maps to one CLI option.
 
     Model: ``model`` ("sfvae" or "param"), ``sh_degree``, ``latent_dim``, ``n_points`` (SF-VAE cloud
-    size), ``encoder_widths``, ``decoder_width``, ``decoder_depth`` (SF-VAE), ``param_width`` (None:
+    size), ``encoder_widths``, ``decoder_width``, ``decoder_depth``, ``pooling`` (SF-VAE), ``param_width`` (None:
     match the SF-VAE's parameter count), ``param_depth`` (ParamVAE), ``activation``.
 
     Loss: ``loss`` is the field loss ("w2", "chamfer", or "none": ParamVAE on theta only), with colour
@@ -77,6 +77,7 @@ class TrainConfig:
     encoder_widths: list[int] = field(default_factory=lambda: [64, 128, 256])
     decoder_width: int = 256
     decoder_depth: int = 2
+    pooling: str = "max"
     param_width: int | None = None
     param_depth: int = 2
     activation: str = "relu"
@@ -168,7 +169,7 @@ class TrainConfig:
         """A freshly initialised model for this config (initialisation uses the global torch RNG)."""
         if self.model == "sfvae":
             return SFVAE(self.latent_dim, self.n_points, self.encoder_widths, self.decoder_width,
-                         self.decoder_depth, self.sh_degree, self.activation)
+                         self.decoder_depth, self.sh_degree, self.activation, pooling=self.pooling)
         return ParamVAE(self.sh_degree, self.latent_dim, self.param_width, self.param_depth, self.activation)
 
     def field_loss(self) -> ReconLoss | None:
