@@ -32,6 +32,8 @@ from splatfield import vae
 
 REPO = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-m", "splatfield"]
+# (scene, models); every model runs at the codec's default precision ("auto": bfloat16 matrix products where
+# the CPU has bfloat16 units), and the speed case runs once more in float32 to show what bfloat16 costs.
 CASES = (
     ("biker.compressed.ply", ("sfvae-sh0", "param-sh0")),
     ("tile_lod1_sh3.ply", ("sfvae-sh3", "param-sh3")),
@@ -93,16 +95,21 @@ def main() -> None:
             if not scene.exists():
                 print(f"skipping {scene_name}: not in {data}", file=sys.stderr)
                 continue
-            for model in models:
-                out = Path(tmp) / f"{scene.stem}.{model}.ply"
-                wall, peak = run_measured([*CLI, "reconstruct", str(scene), str(out), "--model", model_ref(model)])
+            runs = [(m, "auto") for m in models]
+            if scene_name == SPEED_SCENE:
+                runs.append((SPEED_MODEL, "float32"))
+            for model, precision in runs:
+                out = Path(tmp) / f"{scene.stem}.{model}.{precision}.ply"
+                wall, peak = run_measured([*CLI, "reconstruct", str(scene), str(out), "--model", model_ref(model),
+                                           "--precision", precision])
                 res = compare(scene, out)
-                rows.append({"scene": scene_name, "model": model, "psnr": res["psnr"], "ssim": res["ssim"],
-                             "lpips": res["lpips"], "reconstruct_s": wall, "peak_rss_bytes": peak})
+                rows.append({"scene": scene_name, "model": model, "precision": precision, "psnr": res["psnr"],
+                             "ssim": res["ssim"], "lpips": res["lpips"], "reconstruct_s": wall,
+                             "peak_rss_bytes": peak})
     rates = codec_rates(data / SPEED_SCENE, model_ref(SPEED_MODEL)) if (data / SPEED_SCENE).exists() else None
 
     bars = {}
-    for r in rows:
+    for r in (r for r in rows if r["precision"] == "auto"):
         key = (r["scene"], r["model"])
         if key in PSNR_BARS:
             bars[f"{r['model']} {r['scene']} PSNR >= {PSNR_BARS[key]}"] = r["psnr"] >= PSNR_BARS[key]
@@ -118,11 +125,12 @@ def main() -> None:
         return
     print(f"Zero-shot round trips (`splatfield reconstruct` then `splatfield compare --json`: 8 orbit views, "
           f"640x480; {os.cpu_count()} CPUs)\n")
-    print("| scene | model | PSNR (dB) | SSIM | LPIPS | reconstruct wall (s) | peak RSS (MB) |")
-    print("|---|---|---:|---:|---:|---:|---:|")
+    print(f"Codec precision `auto` is {vae.load(model_ref(SPEED_MODEL)).precision} on this CPU.\n")
+    print("| scene | model | precision | PSNR (dB) | SSIM | LPIPS | reconstruct wall (s) | peak RSS (MB) |")
+    print("|---|---|---|---:|---:|---:|---:|---:|")
     for r in rows:
-        print(f"| {r['scene']} | {r['model']} | {r['psnr']:.2f} | {r['ssim']:.4f} | {r['lpips']:.4f} "
-              f"| {r['reconstruct_s']:.1f} | {r['peak_rss_bytes'] / 1e6:.0f} |")
+        print(f"| {r['scene']} | {r['model']} | {r['precision']} | {r['psnr']:.2f} | {r['ssim']:.4f} "
+              f"| {r['lpips']:.4f} | {r['reconstruct_s']:.1f} | {r['peak_rss_bytes'] / 1e6:.0f} |")
     if rates:
         print(f"\n{rates['model']} on {rates['scene']} ({rates['count']} Gaussians, in-process, after warm-up): "
               f"encode {rates['encode_per_s']:.0f} Gaussians/s, decode {rates['decode_per_s']:.0f} Gaussians/s")

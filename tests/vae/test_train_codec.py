@@ -106,7 +106,7 @@ def trained_dir(tmp_path_factory):
 
 
 def test_codec_chunking_and_latents_file(trained_dir, tmp_path):
-    codec = vae.load(trained_dir)
+    codec = vae.load(trained_dir, precision="float32")
     s = random_training_splats(50, 1, torch.Generator().manual_seed(2))
     s = Splats(torch.randn(50, 3), s.quats, s.log_scales, s.opacity_logits, s.sh)
     whole = codec.encode(s)
@@ -133,6 +133,26 @@ def test_codec_chunking_and_latents_file(trained_dir, tmp_path):
     # eval-mode evaluation runs on a trained model
     metrics = evaluate(codec.model, s[:10], TrainConfig(**{**TINY, "sh_degree": 1}), torch.device("cpu"))
     assert metrics["w2"] >= 0 and metrics["log_scale_mae"] >= 0
+
+
+def test_codec_network_batches_and_precision(trained_dir, monkeypatch):
+    s = random_training_splats(300, 1, torch.Generator().manual_seed(3))
+    fp32 = vae.load(trained_dir, precision="float32")
+    assert fp32.precision == "float32"
+    ref = fp32.encode(s)
+    monkeypatch.setattr(vae, "NETWORK_BATCH", 7)  # many network calls per chunk: same latents
+    assert torch.allclose(fp32.encode(s).z, ref.z, atol=1e-5)
+    bf16 = vae.load(trained_dir, precision="bfloat16")
+    assert bf16.model_id == fp32.model_id
+    z16 = bf16.encode(s).z
+    assert z16.dtype == torch.float32 and not torch.equal(z16, ref.z)
+    assert (z16 - ref.z).abs().max() < 0.05 * ref.z.abs().max()
+    dec32, dec16 = fp32.decode(ref), bf16.decode(ref)
+    assert torch.allclose(dec16.means, dec32.means)
+    assert (dec16.covariances - dec32.covariances).abs().max() < 0.05 * dec32.covariances.abs().max()
+    assert vae.load(trained_dir).precision == ("bfloat16" if vae.bf16_matmul_supported() else "float32")
+    with pytest.raises(ValueError, match="precision"):
+        vae.load(trained_dir, precision="half")
 
 
 def test_load_resolution(trained_dir, tmp_path):

@@ -21,14 +21,21 @@ ModelOption = Annotated[
 ]
 
 
+PrecisionOption = Annotated[
+    str,
+    typer.Option("--precision", help="Network precision: auto (bfloat16 where the CPU has bfloat16 matrix units, "
+                 "or on a GPU), float32 or bfloat16."),
+]
+
+
 def _default_model(sh_degree: int) -> str:
     return "sfvae-sh0" if sh_degree == 0 else "sfvae-sh3"
 
 
-def _codec(model: str | None, sh_degree: int):
+def _codec(model: str | None, sh_degree: int, precision: str = "auto"):
     from .. import vae
 
-    return vae.load(model or _default_model(sh_degree))
+    return vae.load(model or _default_model(sh_degree), precision=precision)
 
 
 def _with_progress(label: str, fn, *args):
@@ -47,13 +54,14 @@ def encode(
     dst: Annotated[Path, typer.Argument(help="Output latents (.npz: centers, log_size, z, sh_degree, model_id).")],
     model: ModelOption = None,
     spz_frame: SpzFrameOption = SpzFrame.rdf,
+    precision: PrecisionOption = "auto",
 ) -> None:
     """Encode every Gaussian of a scene into a latent vector.
 
     Example: [bold]splatfield encode scene.ply scene.latents.npz --model sfvae-sh0[/bold]
     """
     splats = _load(src, spz_frame)
-    codec = _codec(model, splats.sh_degree)
+    codec = _codec(model, splats.sh_degree, precision)
     latents = _with_progress("encoding", codec.encode, splats)
     latents.save(dst)
     console.print(f"wrote {dst}: {len(latents):,} latents of dimension {latents.z.shape[1]} ({codec.model_id})")
@@ -65,6 +73,7 @@ def decode(
     dst: Annotated[Path, typer.Argument(help="Output splat file.")],
     model: ModelOption = None,
     spz_frame: SpzFrameOption = SpzFrame.rdf,
+    precision: PrecisionOption = "auto",
 ) -> None:
     """Decode latents back into Gaussians (with the model that encoded them).
 
@@ -74,7 +83,7 @@ def decode(
 
     latents = vae.Latents.load(src)
     name = model or latents.model_id.split("@")[0]
-    codec = vae.load(name)
+    codec = vae.load(name, precision=precision)
     splats = _with_progress("decoding", codec.decode, latents)
     save(splats, dst, **_format_options(dst, spz_frame))
     console.print(f"wrote {dst} ({len(splats):,} splats)")
@@ -86,6 +95,7 @@ def reconstruct(
     dst: Annotated[Path, typer.Argument(help="Output splat file.")],
     model: ModelOption = None,
     spz_frame: SpzFrameOption = SpzFrame.rdf,
+    precision: PrecisionOption = "auto",
 ) -> None:
     """Encode and decode a scene (the codec's round trip), chunked in bounded memory.
 
@@ -94,7 +104,7 @@ def reconstruct(
     from .. import save
 
     splats = _load(src, spz_frame)
-    codec = _codec(model, splats.sh_degree)
+    codec = _codec(model, splats.sh_degree, precision)
     out = _with_progress("reconstructing", codec.reconstruct, splats)
     save(out, dst, **_format_options(dst, spz_frame))
     console.print(f"wrote {dst} ({len(out):,} splats, {codec.model_id})")

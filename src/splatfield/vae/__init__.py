@@ -29,6 +29,18 @@ from .models import SFVAE, ParamVAE, count_parameters, model_from_config
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 SHIPPED_NAMES = ("sfvae-sh0", "sfvae-sh3", "param-sh0", "param-sh3")
 DEFAULT_CHUNK = 16384
+# Gaussians per network call inside a chunk: the SF-VAE's hidden activations are P * width floats per
+# Gaussian (147 kB at P = 144, width 256), so 128 keep them at ~19 MB, near the caches; measured on this CPU,
+# 128 ran the decoder 1.7x faster than 2048 per call, and a 16384 call would hold 2.4 GB per layer.
+NETWORK_BATCH = 128
+PRECISIONS = ("auto", "float32", "bfloat16")
+
+
+def bf16_matmul_supported() -> bool:
+    """Whether this CPU has bfloat16 matrix units (AMX or AVX512-BF16) that torch's CPU kernels use."""
+    cpu = getattr(torch, "cpu", None)
+    checks = [getattr(cpu, name, None) for name in ("_is_amx_tile_supported", "_is_avx512_bf16_supported")]
+    return any(check is not None and check() for check in checks)
 
 ProgressCallback = Callable[[int, int], None]  # (done, total) in Gaussians
 
@@ -83,16 +95,33 @@ class VAECodec:
     Args:
         model: an :class:`SFVAE` or :class:`ParamVAE` (put in eval mode).
         model_id: stored in the latents; ``decode`` refuses latents of another model.
-        chunk_size: Gaussians per chunk (memory ~ chunk_size * P * decoder_width floats for the SF-VAE).
+        chunk_size: Gaussians per chunk of sampling, network and inversion (the network itself runs on
+            ``NETWORK_BATCH`` Gaussians at a time, so memory stays ~ chunk_size * P * 7 floats).
         device: where the network runs (default: the model's device); inputs and outputs stay on the CPU.
+        precision: of the network's matrix products: ``"float32"``, ``"bfloat16"`` (autocast; weights and
+            the field stay float32 / float64), or ``"auto"``: bfloat16 on GPUs and on CPUs with bfloat16
+            matrix units (:func:`bf16_matmul_supported`), else float32. See docs/VAE.md for its accuracy.
     """
 
     def __init__(self, model: SFVAE | ParamVAE, model_id: str, chunk_size: int = DEFAULT_CHUNK,
-                 device: str | torch.device | None = None) -> None:
+                 device: str | torch.device | None = None, precision: str = "auto") -> None:
+        if precision not in PRECISIONS:
+            raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
         self.device = torch.device(device) if device is not None else next(model.parameters()).device
         self.model = model.to(self.device).eval()
         self.model_id = model_id
         self.chunk_size = chunk_size
+        if precision == "auto":
+            precision = "bfloat16" if self.device.type == "cuda" or bf16_matmul_supported() else "float32"
+        self.precision = precision
+
+    def _network(self, fn: Callable[[Tensor], Tensor], x: Tensor) -> Tensor:
+        """``fn`` over ``x`` (rows = Gaussians) in NETWORK_BATCH pieces at the codec's precision -> float32 CPU."""
+        outs = []
+        with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.precision == "bfloat16"):
+            for start in range(0, len(x), NETWORK_BATCH):
+                outs.append(fn(x[start : start + NETWORK_BATCH].to(self.device)).float().cpu())
+        return torch.cat(outs) if outs else fn(x.to(self.device)).float().cpu()
 
     @property
     def kind(self) -> str:
@@ -133,15 +162,15 @@ class VAECodec:
             if isinstance(self.model, SFVAE):
                 # float64 field (thin splats keep their colours), float32 network input
                 f = sample(part, n_points=self.model.n_points)
-                mu, _ = self.model.encode(f.cloud().float().to(self.device))
+                mu = self._network(lambda c: self.model.encode(c)[0], f.cloud().float())
                 centers.append(part.means)
                 log_size.append(f.log_size.float())
             else:
                 rep, ls = self.model.represent(part)
-                mu, _ = self.model.encode(rep.to(self.device))
+                mu = self._network(lambda r: self.model.encode(r)[0], rep)
                 centers.append(part.means)
                 log_size.append(ls)
-            z.append(mu.cpu())
+            z.append(mu)
         if not z:
             return Latents(torch.zeros(0, 3), torch.zeros(0), torch.zeros(0, self.latent_dim), self.sh_degree,
                            self.model_id)
@@ -158,7 +187,7 @@ class VAECodec:
         parts = []
         for sl in self._chunks(len(latents), progress):
             lat = latents[sl]
-            out = self.model.decode(lat.z.to(self.device, torch.float32)).cpu()
+            out = self._network(self.model.decode, lat.z.float())
             if isinstance(self.model, SFVAE):
                 # The opacity channel is a probability: clamp what the decoder extrapolates.
                 cloud = torch.cat([out[..., :6], out[..., 6:].clamp(0.0, 1.0)], -1).double()
@@ -205,19 +234,19 @@ def _model_file(name_or_path: str | Path) -> tuple[Path, str]:
 
 
 def load(name_or_path: str | Path, device: str | torch.device = "cpu",
-         chunk_size: int = DEFAULT_CHUNK) -> VAECodec:
+         chunk_size: int = DEFAULT_CHUNK, precision: str = "auto") -> VAECodec:
     """A :class:`VAECodec` for a shipped model name, a model file, or a training output folder."""
     from .train import load_model
 
     path, stem = _model_file(name_or_path)
     digest = hashlib.sha256(path.read_bytes()).hexdigest()[:12]
     model, _ = load_model(path, device)
-    return VAECodec(model, f"{stem}@{digest}", chunk_size, device)
+    return VAECodec(model, f"{stem}@{digest}", chunk_size, device, precision)
 
 
 __all__ = [
-    "DEFAULT_CHUNK", "Latents", "ParamVAE", "SFVAE", "SHIPPED_NAMES", "VAECodec", "available_models",
-    "count_parameters", "load", "model_from_config",
+    "DEFAULT_CHUNK", "NETWORK_BATCH", "PRECISIONS", "Latents", "ParamVAE", "SFVAE", "SHIPPED_NAMES", "VAECodec",
+    "available_models", "bf16_matmul_supported", "count_parameters", "load", "model_from_config",
 ]
 
 # latent-space studies and the latents dataset (imported last: they use Latents / VAECodec defined above)
