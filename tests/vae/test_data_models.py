@@ -10,6 +10,7 @@ import torch
 from splatfield.splats import Splats
 from splatfield.vae.data import GaussianDistribution, SplatStream, random_training_splats, validation_splats
 from splatfield.vae.models import (
+    LOGVAR_RANGE,
     SFVAE,
     ParamVAE,
     canonical_rotation,
@@ -72,7 +73,7 @@ def test_sfvae_shapes_and_modes():
     x = torch.randn(5, 96, 7)
     mu, logvar = m.encode(x)
     assert mu.shape == logvar.shape == (5, 8)
-    assert logvar.min() >= -6 and logvar.max() <= 3
+    assert logvar.min() >= LOGVAR_RANGE[0] and logvar.max() <= LOGVAR_RANGE[1]
     out, mu2, _ = m(x)
     assert out.shape == (5, 96, 7)
     m.eval()

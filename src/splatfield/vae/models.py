@@ -21,7 +21,10 @@ from ..sh import num_sh_coeffs
 from ..splats import Splats, quat_to_rotmat, rotmat_to_quat
 
 _ACTIVATIONS = {"relu": nn.ReLU, "silu": nn.SiLU, "gelu": nn.GELU}
-LOGVAR_RANGE = (-6.0, 3.0)  # clamp of the log-variance head: keeps exp(logvar) in a sane range early on
+# Clamp of the log-variance head: keeps exp(logvar) sane early on. The floor caps how precisely a latent can
+# be known (posterior std >= e^-5 = 0.0067): at -6 (std 0.05) both models pressed against it, the SF-VAE with
+# 27% of its log-variances on the floor and its KL at the floor's ceiling (docs/VAE.md).
+LOGVAR_RANGE = (-10.0, 3.0)
 
 
 def _activation(name: str) -> nn.Module:
