@@ -171,6 +171,33 @@ def _read_ascii(f, header: PlyHeader, vertex: PlyElement, path: str) -> np.ndarr
     return table
 
 
+def _open_vertex(f, path: str) -> tuple[PlyHeader, PlyElement, int]:
+    """Header, vertex element and (binary files) the vertex body's byte offset, checked against the file size.
+
+    The size check comes before anything is allocated, so a corrupt count cannot trigger a huge allocation.
+    """
+    header = read_header(f)
+    vertex = header.element("vertex")
+    if vertex is None:
+        raise SplatFormatError(f"{path}: the PLY file has no vertex element")
+    if vertex.has_lists:
+        raise SplatFormatError(f"{path}: the vertex element has list properties, which splats do not use")
+    if not header.is_binary:
+        return header, vertex, -1
+    try:
+        offset = header.data_offset("vertex")
+    except SplatFormatError as e:
+        raise SplatFormatError(f"{path}: {e}") from None
+    n = vertex.count
+    need = offset + n * vertex.itemsize
+    size = os.fstat(f.fileno()).st_size
+    if size < need:
+        raise SplatFormatError(
+            f"{path}: truncated: the header promises {n} vertices ({need} bytes) but the file has {size} bytes"
+        )
+    return header, vertex, offset
+
+
 def read(path: str | os.PathLike, device: str | torch.device = "cpu", dtype: torch.dtype = torch.float32) -> Splats:
     """Read a Gaussian-splatting PLY file (any property order, extra properties, any numeric types).
 
@@ -185,27 +212,10 @@ def read(path: str | os.PathLike, device: str | torch.device = "cpu", dtype: tor
     """
     path = os.fspath(path)
     with open(path, "rb") as f:
-        header = read_header(f)
-        vertex = header.element("vertex")
-        if vertex is None:
-            raise SplatFormatError(f"{path}: the PLY file has no vertex element")
-        if vertex.has_lists:
-            raise SplatFormatError(f"{path}: the vertex element has list properties, which splats do not use")
+        header, vertex, offset = _open_vertex(f, path)
         degree, columns = _source_columns(vertex, path)
         n = vertex.count
-        if header.is_binary:
-            try:
-                offset = header.data_offset("vertex")
-            except SplatFormatError as e:
-                raise SplatFormatError(f"{path}: {e}") from None
-            # Checked before allocating so a corrupt count cannot trigger a huge allocation.
-            need = offset + n * vertex.itemsize
-            size = os.fstat(f.fileno()).st_size
-            if size < need:
-                raise SplatFormatError(
-                    f"{path}: truncated: the header promises {n} vertices ({need} bytes) but the file has {size} bytes"
-                )
-        else:
+        if not header.is_binary:
             table = _read_ascii(f, header, vertex, path)
 
         k = num_sh_coeffs(degree)
@@ -384,10 +394,7 @@ def read_extra(path: str | os.PathLike, names: Sequence[str] | None = None) -> d
     """
     path = os.fspath(path)
     with open(path, "rb") as f:
-        header = read_header(f)
-        vertex = header.element("vertex")
-        if vertex is None:
-            raise SplatFormatError(f"{path}: the PLY file has no vertex element")
+        header, vertex, offset = _open_vertex(f, path)
         present = vertex.property_names
         own = set(property_names(3))
         wanted = list(names) if names is not None else [p for p in present if p not in own]
@@ -395,13 +402,6 @@ def read_extra(path: str | os.PathLike, names: Sequence[str] | None = None) -> d
         if missing:
             raise SplatFormatError(f"{path}: no vertex properties {', '.join(map(repr, missing))}")
         if header.is_binary:
-            if vertex.has_lists:
-                raise SplatFormatError(f"{path}: the vertex element has list properties, which splats do not use")
-            offset = header.data_offset("vertex")
-            need = offset + vertex.count * vertex.itemsize
-            size = os.fstat(f.fileno()).st_size
-            if size < need:
-                raise SplatFormatError(f"{path}: truncated: the vertex element needs {need} bytes, the file has {size}")
             f.seek(offset)
             records = np.frombuffer(f.read(vertex.count * vertex.itemsize), dtype=vertex.dtype, count=vertex.count)
             return {p: records[p].astype(records[p].dtype.newbyteorder("=")) for p in wanted}
