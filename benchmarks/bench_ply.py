@@ -1,8 +1,11 @@
 """Benchmark: graphdeco PLY reading, ``splatfield.load`` (torch tensors) vs ``gsply.plyread`` (numpy).
 
 Files: the shared scenes (when present) and a generated SH-3 scene (default 1M splats, 248 MB, written to a
-temporary folder with splatfield's writer). Both readers run interleaved on the same files, warm in the page
-cache; each number is the median of ``--runs`` reads. Peak memory of loading the generated file is measured
+temporary folder with splatfield's writer). Each reader is timed on each file in a fresh process of its own
+(two warm-up reads, then ``--runs`` timed reads; the median is reported), with the file warm in the page
+cache: a long-lived process whose heap already holds large freed blocks serves small reads without page
+faults, which changed the small-file ratios by up to 2.5x depending on what ran before, so neither reader
+inherits the other's (or the generator's) heap. Peak memory of loading the generated file is measured
 in a fresh subprocess per reader: RSS high-water mark (``VmHWM``, else ``ru_maxrss``) after the load minus the
 mark after imports and a warm-up load of a tiny file (numba's cached kernel is loaded by then).
 
@@ -16,14 +19,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
-
-import gsply
 
 import splatfield as sf
 from splatfield.example import random_splats
@@ -31,6 +30,26 @@ from splatfield.io import ply
 
 REPO = Path(__file__).resolve().parents[1]
 SCENES = ("fruit_drops_sh3.ply", "tile_lod1_sh3.ply", "tile_lod2_sh3.ply")
+
+_TIMING_PROBE = """
+import json, statistics, sys, time
+reader, path, runs = sys.argv[1], sys.argv[2], int(sys.argv[3])
+if reader == "splatfield":
+    import splatfield as sf
+    load = sf.load
+else:
+    import gsply
+    load = gsply.plyread
+for _ in range(2):
+    load(path)
+times = []
+for _ in range(runs):
+    start = time.perf_counter()
+    result = load(path)
+    times.append(time.perf_counter() - start)
+    del result
+print(json.dumps({"median_s": statistics.median(times)}))
+"""
 
 # VmHWM (this process's RSS high-water mark) where /proc exists: ru_maxrss of a child started by a process
 # that has been big already reports the parent's high-water mark on Linux.
@@ -57,22 +76,20 @@ print(json.dumps({"peak_increase_bytes": (peak - base) * 1024}))
 """
 
 
-def _median_seconds(fn, runs: int) -> float:
-    times = []
-    for _ in range(runs):
-        start = time.perf_counter()
-        result = fn()
-        times.append(time.perf_counter() - start)
-        del result
-    return statistics.median(times)
+def _probe(script: str, *args: str) -> dict:
+    out = subprocess.run(
+        [sys.executable, "-c", script, *args],
+        check=True, capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(REPO / "src")},
+    )
+    return json.loads(out.stdout)
+
+
+def _median_seconds(reader: str, path: Path, runs: int) -> float:
+    return _probe(_TIMING_PROBE, reader, str(path), str(runs))["median_s"]
 
 
 def _peak_memory(reader: str, path: Path, tiny: Path) -> int:
-    out = subprocess.run(
-        [sys.executable, "-c", _MEMORY_PROBE, reader, str(path), str(tiny)],
-        check=True, capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(REPO / "src")},
-    )
-    return json.loads(out.stdout)["peak_increase_bytes"]
+    return _probe(_MEMORY_PROBE, reader, str(path), str(tiny))["peak_increase_bytes"]
 
 
 def main() -> None:
@@ -93,11 +110,9 @@ def main() -> None:
 
         rows = []
         for path in files:
-            # warm the page cache and numba's kernel before timing
-            sf.load(path)
-            gsply.plyread(str(path))
-            ours = _median_seconds(lambda p=path: sf.load(p), args.runs)
-            theirs = _median_seconds(lambda p=path: gsply.plyread(str(p)), args.runs)
+            sf.load(path)  # warms the page cache (and numba's on-disk kernel cache)
+            ours = _median_seconds("splatfield", path, args.runs)
+            theirs = _median_seconds("gsply", path, args.runs)
             rows.append({
                 "file": path.name, "splats": len(sf.load(path)), "bytes": path.stat().st_size,
                 "splatfield_s": ours, "gsply_s": theirs, "speedup": theirs / ours,
@@ -119,7 +134,8 @@ def main() -> None:
     if args.json:
         print(json.dumps(result, indent=2))
         return
-    print(f"PLY read, median of {args.runs} runs, warm page cache ({os.cpu_count()} CPUs)\n")
+    print(f"PLY read, median of {args.runs} runs in a fresh process per reader and file, warm page cache "
+          f"({os.cpu_count()} CPUs)\n")
     print("| file | splats | MB | splatfield.load (ms) | gsply.plyread (ms) | speedup |")
     print("|---|---:|---:|---:|---:|---:|")
     for r in rows:
