@@ -26,6 +26,9 @@ demo: setup
 	$(VENV)/bin/splatfield example out/demo/example.ply
 	$(VENV)/bin/splatfield info out/demo/example.ply
 	$(VENV)/bin/splatfield render out/demo/example.ply --out out/demo/render --views 8 --width 480 --height 360
+	$(VENV)/bin/splatfield reconstruct out/demo/example.ply out/demo/example.sfvae.ply
+	$(VENV)/bin/splatfield vae eval out/demo/example.ply --out out/demo/vae --views 4 --width 480 --height 360 \
+		--field-samples 500
 
 test: setup node_modules/.installed
 	$(VENV)/bin/ruff check src tests benchmarks
