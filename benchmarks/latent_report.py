@@ -203,8 +203,9 @@ def markdown(results: dict, out: Path, md: Path | None) -> str:
          f"{r['machine']}.", "",
          "Library: `splatfield.vae.latent_space` (`robustness`, `interpolate`, `smoothness`, `interpolation_study`, "
          "`kmeans`, `adjusted_rand_index`, `cluster_study`, `reparameterisations`, `uniqueness`, `generate`, "
-         "`line_plot`, `morph_strip`, `write_ply_with_labels`) and `splatfield.vae.dataset` (`LatentDataset`, "
-         "`save_latents`). CLI: `splatfield vae robustness | interpolate | cluster | uniqueness | sample` "
+         "`line_plot`, `morph_strip`, `false_colour`), `splatfield.vae.dataset` (`LatentDataset`, "
+         "`save_latents`) and `splatfield.io.ply` (`write(..., extra={'cluster': labels})`, `read_extra`). "
+         "CLI: `splatfield vae robustness | interpolate | cluster | uniqueness | sample` "
          "(each with `--help` and an example).", "",
          "Reproduce: `" + r["command"] + "`", ""]
     if "robustness" in r:
