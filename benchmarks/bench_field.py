@@ -18,6 +18,7 @@ import argparse
 import json
 import os
 import statistics
+import sys
 import time
 from pathlib import Path
 
@@ -144,8 +145,8 @@ def main() -> None:
                        **param_errors(orig, back)}
                 row["psnr"] = None if args.no_render else psnr(orig, back, args.views)
                 rows.append(row)
-                if not args.json:
-                    print(json.dumps(row), flush=True)
+                if not args.json:  # progress on stderr: stdout is the markdown report
+                    print(json.dumps(row), file=sys.stderr, flush=True)
     result = {"rows": rows, "timing_per_100k": timing(args.timing_splats, args.repeats)}
     if args.json:
         print(json.dumps(result, indent=1))
