@@ -65,6 +65,19 @@ def test_unknown_model_is_a_clear_error(scene, tmp_path, capsys):
     assert not (tmp_path / "x.ply").exists()
 
 
+def test_precision_option(run_dir, scene, tmp_path):
+    out = {}
+    for precision in ("float32", "bfloat16"):
+        out[precision] = tmp_path / f"{precision}.ply"
+        assert main(["reconstruct", str(scene), str(out[precision]), "--model", str(run_dir),
+                     "--precision", precision]) == 0
+    a, b = sf.load(out["float32"]), sf.load(out["bfloat16"])
+    assert torch.equal(a.means, b.means) and not torch.equal(a.covariances, b.covariances)
+    assert main(["reconstruct", str(scene), str(tmp_path / "x.ply"), "--model", str(run_dir),
+                 "--precision", "half"]) == 2  # usage error, no traceback
+    assert not (tmp_path / "x.ply").exists()
+
+
 def test_eval_report(run_dir, scene, tmp_path, capsys):
     capsys.readouterr()
     out = tmp_path / "report"

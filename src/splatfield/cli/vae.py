@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from enum import Enum
 from pathlib import Path
 from typing import Annotated
 
@@ -21,8 +22,14 @@ ModelOption = Annotated[
 ]
 
 
+class Precision(str, Enum):
+    auto = "auto"
+    float32 = "float32"
+    bfloat16 = "bfloat16"
+
+
 PrecisionOption = Annotated[
-    str,
+    Precision,
     typer.Option("--precision", help="Network precision: auto (bfloat16 where the CPU has bfloat16 matrix units, "
                  "or on a GPU), float32 or bfloat16."),
 ]
@@ -32,10 +39,10 @@ def _default_model(sh_degree: int) -> str:
     return "sfvae-sh0" if sh_degree == 0 else "sfvae-sh3"
 
 
-def _codec(model: str | None, sh_degree: int, precision: str = "auto"):
+def _codec(model: str | None, sh_degree: int, precision: Precision = Precision.auto):
     from .. import vae
 
-    return vae.load(model or _default_model(sh_degree), precision=precision)
+    return vae.load(model or _default_model(sh_degree), precision=precision.value)
 
 
 def _with_progress(label: str, fn, *args):
@@ -54,7 +61,7 @@ def encode(
     dst: Annotated[Path, typer.Argument(help="Output latents (.npz: centers, log_size, z, sh_degree, model_id).")],
     model: ModelOption = None,
     spz_frame: SpzFrameOption = SpzFrame.rdf,
-    precision: PrecisionOption = "auto",
+    precision: PrecisionOption = Precision.auto,
 ) -> None:
     """Encode every Gaussian of a scene into a latent vector.
 
@@ -73,7 +80,7 @@ def decode(
     dst: Annotated[Path, typer.Argument(help="Output splat file.")],
     model: ModelOption = None,
     spz_frame: SpzFrameOption = SpzFrame.rdf,
-    precision: PrecisionOption = "auto",
+    precision: PrecisionOption = Precision.auto,
 ) -> None:
     """Decode latents back into Gaussians (with the model that encoded them).
 
@@ -83,7 +90,7 @@ def decode(
 
     latents = vae.Latents.load(src)
     name = model or latents.model_id.split("@")[0]
-    codec = vae.load(name, precision=precision)
+    codec = vae.load(name, precision=precision.value)
     splats = _with_progress("decoding", codec.decode, latents)
     save(splats, dst, **_format_options(dst, spz_frame))
     console.print(f"wrote {dst} ({len(splats):,} splats)")
@@ -95,7 +102,7 @@ def reconstruct(
     dst: Annotated[Path, typer.Argument(help="Output splat file.")],
     model: ModelOption = None,
     spz_frame: SpzFrameOption = SpzFrame.rdf,
-    precision: PrecisionOption = "auto",
+    precision: PrecisionOption = Precision.auto,
 ) -> None:
     """Encode and decode a scene (the codec's round trip), chunked in bounded memory.
 
