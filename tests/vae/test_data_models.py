@@ -161,3 +161,38 @@ def test_param_representation_round_trip():
     assert out.shape == rep.shape and mu.shape == (64, 8)
     with pytest.raises(ValueError):
         ParamVAE(opacity="tanh")
+
+
+def test_sfvae_affine_geometry_decodes_exact_ellipsoids():
+    m = tiny_sfvae(geometry="affine").eval()
+    z = torch.randn(4, 8)
+    # the affine head starts at the identity: an untrained model decodes the template itself
+    assert torch.allclose(m.decode(z)[..., :3], m.template.expand(4, -1, -1), atol=1e-6)
+    with torch.no_grad():
+        m.g_c.body[-1].weight.normal_(0, 0.3)
+    out = m.decode(z)
+    assert out.shape == (4, 96, 7) and out.dtype == torch.float32
+    a = m.g_c(z)
+    assert torch.allclose(out[..., :3], m.template @ a.transpose(1, 2), atol=1e-6)  # x_i = A t_i
+    # under bfloat16 autocast the points stay float32 and exactly an affine image of the template
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        low = m.decode(z)
+    assert low.dtype == torch.float32
+    fit = torch.linalg.lstsq(m.template.expand(4, -1, -1), low[..., :3]).solution
+    assert (m.template @ fit - low[..., :3]).abs().max() < 1e-5
+    m2 = model_from_config(json.loads(json.dumps(m.config))).eval()
+    m2.load_state_dict(m.state_dict())
+    assert torch.equal(m2.decode(z), out)
+    with pytest.raises(ValueError, match="geometry"):
+        tiny_sfvae(geometry="spline")
+
+
+def test_orthogonal_factor_is_the_sampling_rotation():
+    from splatfield.splats import quat_to_rotmat
+    from splatfield.vae.models import _orthogonal_factor
+
+    rot = quat_to_rotmat(torch.nn.functional.normalize(torch.randn(5, 4), dim=-1))
+    scales = torch.rand(5, 3) + 0.01
+    perm = torch.tensor([[0.0, -1, 0], [0, 0, 1], [1, 0, 0]])  # a signed permutation of the template axes
+    a = rot * scales[:, None, :] @ perm
+    assert torch.allclose(_orthogonal_factor(a), rot @ perm, atol=1e-5)

@@ -163,3 +163,28 @@ def test_make_loss():
     assert t.space == "theta" and torch.equal(t(x[:, 0], y[:, 0]), theta_mse(x[:, 0], y[:, 0]))
     with pytest.raises(ValueError, match="unknown loss"):
         make_loss("l1")
+
+
+
+
+def test_chamfer_direction_matching_keeps_the_faces_of_a_flat_splat_apart():
+    from splatfield.splats import quat_to_rotmat
+    from splatfield.vae.losses import whitening
+
+    u = torch.nn.functional.normalize(torch.randn(1, 300, 3, generator=torch.Generator().manual_seed(1)), dim=-1)
+    top = (u[..., 2:] > 0).float()
+    colour = torch.cat([top.expand(-1, -1, 3), torch.ones(1, 300, 1)], -1)  # white on one face, black below
+    target = torch.cat([u * torch.tensor([1.0, 0.6, 0.01]), colour], -1)  # a flat splat, faces 0.02 apart
+    # the right colours on a slightly tilted, twice too thick splat
+    tilt = quat_to_rotmat(torch.nn.functional.normalize(torch.tensor([[1.0, 0.02, 0.0, 0.0]]), dim=-1))[0]
+    pred = torch.cat([(u * torch.tensor([1.0, 0.6, 0.02])) @ tilt.T, colour], -1)
+    assert chamfer(target, target, 1.0, matching="direction") < 1e-9
+    geometry_only = chamfer(pred[..., :3], target[..., :3], matching="position")
+    by_direction = chamfer(pred, target, 1.0, matching="direction")
+    assert by_direction < 2 * geometry_only + 1e-3
+    # position matching pairs points with the other face and charges the correct colours for it
+    assert chamfer(pred, target, 1.0, matching="position") > 10 * by_direction
+    w = whitening(target)
+    assert w.shape == (1, 3, 3) and w.dtype == torch.float64 and torch.allclose(w, w.transpose(1, 2))
+    with pytest.raises(ValueError, match="matching"):
+        chamfer(target, target, matching="nearest")

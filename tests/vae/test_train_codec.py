@@ -98,6 +98,18 @@ def test_overfit_a_handful_of_gaussians():
     assert min(history[-10:]) < 0.1 * history[0]
 
 
+def test_init_starts_from_a_trained_model(tmp_path):
+    first = train(TrainConfig(**{**TINY, "steps": 3}), tmp_path / "a", progress=False)
+    # a second stage at learning rate 0 keeps the first stage's weights (BatchNorm statistics move on)
+    frozen = TrainConfig(**{**TINY, "steps": 2, "lr": 0.0, "seed": 1, "init": str(tmp_path / "a")})
+    second = train(frozen, tmp_path / "b", progress=False)
+    wa, wb = load_file(first), load_file(second)
+    assert all(torch.equal(wa[k], wb[k]) for k in wa if "running" not in k and "num_batches" not in k)
+    other = TrainConfig(**{**TINY, "steps": 1, "decoder_width": 16, "init": str(first)})
+    with pytest.raises(ValueError, match="another architecture: differs in decoder_width"):
+        train(other, tmp_path / "c", progress=False)
+
+
 @pytest.fixture(scope="module")
 def trained_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("run")

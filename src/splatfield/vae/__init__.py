@@ -32,7 +32,7 @@ DEFAULT_CHUNK = 16384
 # Gaussians per network call inside a chunk: the SF-VAE's hidden activations are P * width floats per
 # Gaussian (147 kB at P = 144, width 256), so 128 keep them at ~19 MB, near the caches; measured on this CPU,
 # 128 ran the decoder 1.7x faster than 2048 per call, and a 16384 call would hold 2.4 GB per layer.
-NETWORK_BATCH = 128
+NETWORK_BATCH = 64
 PRECISIONS = ("auto", "float32", "bfloat16")
 
 

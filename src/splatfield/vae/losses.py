@@ -22,6 +22,10 @@ from torch import Tensor
 _TINY = 1e-30  # floor of kernel row / column sums: keeps a fully underflowed row finite
 _MIN_EXPONENT = -60.0
 _KEEP = math.exp(_MIN_EXPONENT - 0.5)  # kernel entries at or below this are zeroed
+MATCHINGS = ("joint", "position", "direction")
+# e^-7 of the largest axis: thin enough to keep the faces of the flattest training splats (e^-8) apart
+# (their thin coordinates, float32 mixtures of O(1) world coordinates, resolve to ~1e-7).
+WHITENING_FLOOR = 1e-3
 
 
 def weighted_features(cloud: Tensor, lam: float, opacity_weight: float | None = None) -> Tensor:
@@ -56,6 +60,26 @@ def cost_matrix(x: Tensor, y: Tensor, lam: float = 1.0, opacity_weight: float | 
     return (sq + (fy * fy).sum(-1).unsqueeze(1)).clamp_min(0.0)
 
 
+def whitening(cloud: Tensor, floor: float = WHITENING_FLOOR) -> Tensor:
+    """The map ``(M + floor^2 I)^(-1/2)`` that turns an ellipsoid cloud into (about) its directions.
+
+    ``M = 3 mean_j y_j y_j^T`` is the shape matrix of the cloud (the covariance, in the normalised frame,
+    of the Gaussian it was sampled from): mapped by it the ellipsoid becomes a unit sphere and each point
+    its sampling direction. ``floor`` (relative to the largest axis) keeps degenerate axes finite.
+
+    Args:
+        cloud: (B, Q, C) clouds, xyz in channels 0..2.
+
+    Returns:
+        (B, 3, 3) symmetric float64 maps (no gradient).
+    """
+    with torch.no_grad():
+        y = cloud[..., :3].double()
+        evals, evecs = torch.linalg.eigh(3.0 * y.transpose(1, 2) @ y / y.shape[1])
+        inv_sqrt = (evals.clamp_min(0.0) + floor * floor).rsqrt()
+        return (evecs * inv_sqrt.unsqueeze(1)) @ evecs.transpose(1, 2)
+
+
 def chamfer(x: Tensor, y: Tensor, lam: float = 1.0, opacity_weight: float | None = None,
             matching: str = "joint") -> Tensor:
     """Squared Chamfer distance between coloured clouds, both directions.
@@ -68,6 +92,13 @@ def chamfer(x: Tensor, y: Tensor, lam: float = 1.0, opacity_weight: float | None
             pair, i.e. geometry Chamfer plus the colour error at the matched surface point. With
             ``"joint"`` and a large ``lam`` a target point may pick a distant predicted point of better
             colour, which bends the geometry gradients; ``"position"`` keeps geometry and colour decoupled.
+            ``"direction"``: as ``"position"``, but nearest after each cloud's xyz is mapped by the whitening
+            of its own ellipsoid (:func:`whitening`), i.e. nearest in the direction the colour belongs to.
+            On a flat splat the points of its two faces are close in xyz but carry the colours of opposite
+            directions: position matching pairs them at random as soon as the prediction is off by more
+            than the thickness, which washes the view-dependent colour out; direction matching pairs each
+            face with its own, even when the predicted splat is tilted or too thick. The cost is still
+            the unwhitened one. Meant for decoders whose clouds are ellipsoids (``geometry="affine"``).
 
     Returns:
         (B,) ``mean_i C_i,m(i) + mean_j C_m(j),j``; zero for identical clouds, symmetric in x, y.
@@ -75,10 +106,13 @@ def chamfer(x: Tensor, y: Tensor, lam: float = 1.0, opacity_weight: float | None
     if matching == "joint":
         c = cost_matrix(x, y, lam, opacity_weight)
         return c.amin(2).mean(1) + c.amin(1).mean(1)
-    if matching != "position":
-        raise ValueError(f"matching must be 'joint' or 'position', got {matching!r}")
+    if matching not in MATCHINGS:
+        raise ValueError(f"matching must be one of {', '.join(MATCHINGS)}, got {matching!r}")
     with torch.no_grad():
-        d = torch.cdist(x[..., :3], y[..., :3])
+        if matching == "direction":
+            d = torch.cdist(x[..., :3].double() @ whitening(x), y[..., :3].double() @ whitening(y))
+        else:
+            d = torch.cdist(x[..., :3], y[..., :3])
         to_y, to_x = d.argmin(2), d.argmin(1)  # (B, P) into y, (B, Q) into x
     fx = weighted_features(x, lam, opacity_weight)
     fy = weighted_features(y, lam, opacity_weight)

@@ -25,6 +25,7 @@ _ACTIVATIONS = {"relu": nn.ReLU, "silu": nn.SiLU, "gelu": nn.GELU}
 # be known (posterior std >= e^-5 = 0.0067): at -6 (std 0.05) both models pressed against it, the SF-VAE with
 # 27% of its log-variances on the floor and its KL at the floor's ceiling (docs/VAE.md).
 LOGVAR_RANGE = (-10.0, 3.0)
+GEOMETRIES = ("mlp", "affine")
 
 
 def _activation(name: str) -> nn.Module:
@@ -61,6 +62,38 @@ class _TemplateMLP(nn.Module):
         return self.body(self.point_in(points) + self.latent_in(z).unsqueeze(1))
 
 
+class _AffineHead(nn.Module):
+    """Latent -> 3x3 linear map ``A`` (``depth`` hidden layers of ``width``); the decoded cloud is ``A t_i``.
+
+    Its last layer starts at ``A = I`` (zero weights, identity bias): the template itself.
+    """
+
+    def __init__(self, latent_dim: int, width: int, depth: int, activation: str) -> None:
+        super().__init__()
+        layers: list[nn.Module] = []
+        for i in range(depth):
+            layers += [nn.Linear(latent_dim if i == 0 else width, width), _activation(activation)]
+        out = nn.Linear(width, 9)
+        nn.init.zeros_(out.weight)
+        with torch.no_grad():
+            out.bias.copy_(torch.eye(3).reshape(9))
+        self.body = nn.Sequential(*layers, out)
+
+    def forward(self, z: Tensor) -> Tensor:
+        """z (B, D) -> A (B, 3, 3)."""
+        return self.body(z).reshape(-1, 3, 3)
+
+
+def _orthogonal_factor(a: Tensor) -> Tensor:
+    """The orthogonal factor Q of the polar decomposition A = Q H (H symmetric PSD), (B, 3, 3), float32.
+
+    For A = R S P (rotation, positive scales, signed permutation) Q = R P, so ``Q t`` is the world-frame
+    direction of the template point that ``A t`` is: the direction the field's colour was sampled at.
+    """
+    u, _, vh = torch.linalg.svd(a.float())
+    return u @ vh
+
+
 def _squeeze_conv_weights(state_dict: dict, prefix: str, *args: object) -> None:
     """Checkpoints from before the encoder used Linear layers store (out, in, 1) Conv1d weights."""
     for key, value in state_dict.items():
@@ -86,6 +119,12 @@ class SFVAE(nn.Module):
             The mean keeps quantities spread evenly over the cloud, such as a field's colour and opacity,
             linear in the pooled vector; with the max-pool alone the encoder was measured to carry DC colour
             no better than a linear probe's MAE 0.025 (see docs/VAE.md).
+        geometry: how g_c deforms the template. "mlp": a per-point MLP ``(t_i, z) -> x_i`` (the paper's
+            implicit decoder), g_f then reads the decoded points. "affine": an MLP ``z -> A`` (3x3) and
+            ``x_i = A t_i``, so every decoded cloud is an exact ellipsoid sampled like the field (the
+            inversion reads it without error), and g_f reads the world-frame sampling direction ``Q t_i``
+            (Q: orthogonal polar factor of A) instead of the point: colour as a function of direction,
+            which stays well conditioned for flat splats. Measured in docs/VAE.md.
 
     ``forward`` input / output: clouds (B, P, 7) = xyz, rgb, opacity.
     """
@@ -103,16 +142,19 @@ class SFVAE(nn.Module):
         activation: str = "relu",
         detach_points: bool = True,
         pooling: str = "max",
+        geometry: str = "mlp",
     ) -> None:
         super().__init__()
         num_sh_coeffs(sh_degree)
         if pooling not in ("max", "max+mean"):
             raise ValueError(f"pooling must be 'max' or 'max+mean', got {pooling!r}")
+        if geometry not in GEOMETRIES:
+            raise ValueError(f"geometry must be one of {', '.join(GEOMETRIES)}, got {geometry!r}")
         self._config = {
             "kind": self.kind, "latent_dim": latent_dim, "n_points": n_points,
             "encoder_widths": list(encoder_widths), "decoder_width": decoder_width,
             "decoder_depth": decoder_depth, "sh_degree": sh_degree, "activation": activation,
-            "detach_points": detach_points, "pooling": pooling,
+            "detach_points": detach_points, "pooling": pooling, "geometry": geometry,
         }
         self.latent_dim = latent_dim
         self.n_points = n_points
@@ -132,7 +174,11 @@ class SFVAE(nn.Module):
         self.head_logvar = nn.Linear(pooled, latent_dim)
         # Persistent buffer: a checkpoint keeps its template even if sphere_template's layout changes.
         self.register_buffer("template", sphere_template(n_points).float())
-        self.g_c = _TemplateMLP(latent_dim, decoder_width, decoder_depth, 3, activation)
+        self.geometry = geometry
+        if geometry == "affine":
+            self.g_c: nn.Module = _AffineHead(latent_dim, decoder_width, decoder_depth, activation)
+        else:
+            self.g_c = _TemplateMLP(latent_dim, decoder_width, decoder_depth, 3, activation)
         self.g_f = _TemplateMLP(latent_dim, decoder_width, decoder_depth, 4, activation)
 
     @property
@@ -153,9 +199,18 @@ class SFVAE(nn.Module):
 
     def decode(self, z: Tensor) -> Tensor:
         """z (B, D) -> cloud (B, P, 7); point i is the deformation of template point i."""
-        points = self.g_c(self.template, z)
-        feats = self.g_f(points.detach() if self.detach_points else points, z)
-        return torch.cat([points, feats], -1)
+        if self.geometry == "affine":
+            a = self.g_c(z).float()
+            # float32 even under bf16 autocast: a flat splat's thin coordinate would drown in bf16 rounding
+            with torch.autocast(z.device.type, enabled=False):
+                points = self.template @ a.transpose(1, 2)
+                directions = self.template @ _orthogonal_factor(a.detach() if self.detach_points else a).transpose(1, 2)
+            feats = self.g_f(directions, z)
+        else:
+            points = self.g_c(self.template, z)
+            feats = self.g_f(points.detach() if self.detach_points else points, z)
+        dtype = torch.promote_types(points.dtype, feats.dtype)
+        return torch.cat([points.to(dtype), feats.to(dtype)], -1)
 
     def forward(self, cloud: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         mu, logvar = self.encode(cloud)

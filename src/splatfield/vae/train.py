@@ -36,7 +36,7 @@ from .._atomic import atomic_write
 from ..sh import sh_to_rgb
 from ..splats import Splats
 from .data import GaussianDistribution, SplatStream, validation_splats
-from .losses import ReconLoss, kl_divergence, make_loss, sinkhorn_w2, theta_mse
+from .losses import MATCHINGS, ReconLoss, kl_divergence, make_loss, sinkhorn_w2, theta_mse
 from .models import SFVAE, ParamVAE, model_from_config
 
 MODEL_FILE = "model.safetensors"
@@ -51,18 +51,20 @@ class TrainConfig:
     """Everything that defines a training run; flat fields so each maps to one CLI option.
 
     Model: ``model`` ("sfvae" or "param"), ``sh_degree``, ``latent_dim``, ``n_points`` (SF-VAE cloud
-    size), ``encoder_widths``, ``decoder_width``, ``decoder_depth``, ``pooling`` (SF-VAE), ``param_width`` (None:
-    match the SF-VAE's parameter count), ``param_depth`` (ParamVAE), ``activation``.
+    size), ``encoder_widths``, ``decoder_width``, ``decoder_depth``, ``pooling``, ``geometry`` (SF-VAE),
+    ``param_width`` (None: match the SF-VAE's parameter count), ``param_depth`` (ParamVAE), ``activation``.
 
     Loss: ``loss`` is the field loss ("w2", "chamfer", or "none": ParamVAE on theta only), with colour
-    weight ``lam`` (``opacity_weight``: None = ``lam``); for "chamfer", ``matching`` ("joint" or
-    "position", see :func:`splatfield.vae.losses.chamfer`); for "w2", ``blur``, ``debias``, ``scaling``,
+    weight ``lam`` (``opacity_weight``: None = ``lam``); for "chamfer", ``matching`` ("joint",
+    "position" or "direction", see :func:`splatfield.vae.losses.chamfer`); for "w2", ``blur``, ``debias``, ``scaling``,
     ``sinkhorn_iters`` (per epsilon stage), ``sinkhorn_final_iters``. ``theta_weight`` weighs the
     ParamVAE's parameter-space MSE (ignored by the SF-VAE). ``beta`` weighs the KL term.
 
     Optimisation: AdamW (``lr``, ``weight_decay``), linear warm-up over ``warmup_steps`` then cosine
     decay to ``lr * min_lr_ratio`` at ``steps``; ``samples`` (if set) overrides ``steps`` as
-    ceil(samples / batch_size); ``grad_clip`` (0: off).
+    ceil(samples / batch_size); ``grad_clip`` (0: off). ``init``: start from the weights of a trained model
+    (shipped name, model file or run folder) of the same architecture instead of a random initialisation
+    (a second stage; the optimiser and schedule start afresh).
 
     Data: synthetic Gaussians (``log_scale_min/max``, ``opacity_logit_min/max``, ``dc_std``,
     ``higher_sh_std``), optionally mixed with ``pool_fraction`` of Gaussians drawn from the scenes in
@@ -78,6 +80,7 @@ class TrainConfig:
     decoder_width: int = 256
     decoder_depth: int = 2
     pooling: str = "max"
+    geometry: str = "mlp"
     param_width: int | None = None
     param_depth: int = 2
     activation: str = "relu"
@@ -103,6 +106,7 @@ class TrainConfig:
     samples: int | None = None
     grad_clip: float = 0.0
     seed: int = 0
+    init: str | None = None
 
     log_scale_min: float = -8.0
     log_scale_max: float = 0.0
@@ -128,8 +132,8 @@ class TrainConfig:
             raise ValueError(f"model must be 'sfvae' or 'param', got {self.model!r}")
         if self.loss not in ("w2", "chamfer", "none"):
             raise ValueError(f"loss must be 'w2', 'chamfer' or 'none', got {self.loss!r}")
-        if self.matching not in ("joint", "position"):
-            raise ValueError(f"matching must be 'joint' or 'position', got {self.matching!r}")
+        if self.matching not in MATCHINGS:
+            raise ValueError(f"matching must be one of {', '.join(MATCHINGS)}, got {self.matching!r}")
         if self.model == "sfvae" and self.loss == "none":
             raise ValueError("the SF-VAE needs a field loss ('w2' or 'chamfer')")
         if self.model == "param" and self.loss == "none" and self.theta_weight <= 0:
@@ -169,7 +173,8 @@ class TrainConfig:
         """A freshly initialised model for this config (initialisation uses the global torch RNG)."""
         if self.model == "sfvae":
             return SFVAE(self.latent_dim, self.n_points, self.encoder_widths, self.decoder_width,
-                         self.decoder_depth, self.sh_degree, self.activation, pooling=self.pooling)
+                         self.decoder_depth, self.sh_degree, self.activation, pooling=self.pooling,
+                         geometry=self.geometry)
         return ParamVAE(self.sh_degree, self.latent_dim, self.param_width, self.param_depth, self.activation)
 
     def field_loss(self) -> ReconLoss | None:
@@ -344,6 +349,19 @@ def load_model(path: str | Path, device: str | torch.device = "cpu") -> tuple[SF
     return model.to(device).eval(), meta
 
 
+def _load_init(model: SFVAE | ParamVAE, init: str) -> None:
+    """Copy the weights of the trained model ``init`` into ``model``; the architectures must match."""
+    from . import _model_file
+
+    path, _ = _model_file(init)
+    source, _ = load_model(path)
+    if source.config != model.config:
+        mine, theirs = model.config, source.config
+        diff = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
+        raise ValueError(f"init model {init!r} has another architecture: differs in {', '.join(diff)}")
+    model.load_state_dict(source.state_dict())
+
+
 def _optimizer_tensors(opt: torch.optim.Optimizer) -> tuple[dict[str, Tensor], dict]:
     sd = opt.state_dict()
     tensors, scalars = {}, {}
@@ -489,6 +507,8 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = True, progres
     opt = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     stream = SplatStream(config.batch_size, config.sh_degree, config.seed + 1, config.distribution(),
                          _load_pool(config.pool_paths), config.pool_fraction)
+    if config.init is not None and not resuming:
+        _load_init(model, config.init)
     step = _load_checkpoint(out_dir, model, opt, stream, device) if resuming else 0
     val_set = validation_splats(config.val_size, config.sh_degree, config.val_seed, config.distribution())
     log = _CsvLog(out_dir / "log.csv", step if resuming else None)
