@@ -30,8 +30,9 @@ PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 SHIPPED_NAMES = ("sfvae-sh0", "sfvae-sh3", "param-sh0", "param-sh3")
 DEFAULT_CHUNK = 16384
 # Gaussians per network call inside a chunk: the SF-VAE's hidden activations are P * width floats per
-# Gaussian (147 kB at P = 144, width 256), so 128 keep them at ~19 MB, near the caches; measured on this CPU,
-# 128 ran the decoder 1.7x faster than 2048 per call, and a 16384 call would hold 2.4 GB per layer.
+# Gaussian (147 kB at P = 144, width 256), so 64 keep them at ~9 MB, near the caches. Measured on this CPU
+# (bfloat16, quiet machine): 64 decoded 9,300-11,200 Gaussians/s against 5,900-7,500 at 128 and 3,500 at
+# 1024; encoding was equal at 64 and 128. A 16384 call would hold 2.4 GB per layer.
 NETWORK_BATCH = 64
 PRECISIONS = ("auto", "float32", "bfloat16")
 
