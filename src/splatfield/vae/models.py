@@ -85,12 +85,12 @@ class _AffineHead(nn.Module):
 
 
 def _orthogonal_factor(a: Tensor) -> Tensor:
-    """The orthogonal factor Q of the polar decomposition A = Q H (H symmetric PSD), (B, 3, 3), float32.
+    """The orthogonal factor Q of the polar decomposition A = Q H (H symmetric PSD), (B, 3, 3).
 
     For A = R S P (rotation, positive scales, signed permutation) Q = R P, so ``Q t`` is the world-frame
     direction of the template point that ``A t`` is: the direction the field's colour was sampled at.
     """
-    u, _, vh = torch.linalg.svd(a.float())
+    u, _, vh = torch.linalg.svd(a)
     return u @ vh
 
 
@@ -200,8 +200,9 @@ class SFVAE(nn.Module):
     def decode(self, z: Tensor) -> Tensor:
         """z (B, D) -> cloud (B, P, 7); point i is the deformation of template point i."""
         if self.geometry == "affine":
-            a = self.g_c(z).float()
+            a = self.g_c(z)
             # float32 even under bf16 autocast: a flat splat's thin coordinate would drown in bf16 rounding
+            a = a.float() if a.dtype in (torch.bfloat16, torch.float16) else a
             with torch.autocast(z.device.type, enabled=False):
                 points = self.template @ a.transpose(1, 2)
                 directions = self.template @ _orthogonal_factor(a.detach() if self.detach_points else a).transpose(1, 2)
