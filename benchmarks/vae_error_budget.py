@@ -4,7 +4,9 @@ For each scene and model, reconstructs the scene and renders (8 orbit views, 640
 ``splatfield compare``) the original with one part of the reconstruction put in at a time: the PSNR of
 each hybrid against the original says how much that part alone costs. Scales are compared axis by axis
 in canonical order (sorted descending, see ``splatfield.vae.models.canonical_rotation``). Also prints the
-log-scale error per sorted axis.
+log-scale error per sorted axis, and, for SH-3 models, how much of each SH band the latent carries at all:
+the R^2 of a linear probe z -> band coefficients on random training Gaussians (fit on 20,000, scored on
+4,000 others), beside the R^2 of the decoded coefficients.
 
     .venv/bin/python benchmarks/vae_error_budget.py [--scenes fruit_drops_sh3.ply] [--models sfvae-sh3 ...]
 """
@@ -60,6 +62,30 @@ def budget(original: Splats, recon: Splats, views: int, width: int, height: int)
     return rows
 
 
+def band_probe(name: str, n_fit: int = 20000, n_test: int = 4000) -> dict[str, tuple[float, float]]:
+    """Per SH band: (R^2 of a linear probe from the latent, R^2 of the decoded coefficients)."""
+    from splatfield.vae.data import random_training_splats
+
+    codec = vae.load(name, precision="float32")
+    fit = random_training_splats(n_fit, codec.sh_degree, torch.Generator().manual_seed(5))
+    test = random_training_splats(n_test, codec.sh_degree, torch.Generator().manual_seed(6))
+    z_fit, latents = codec.encode(fit).z, codec.encode(test)
+    decoded = codec.decode(latents)
+    ones = torch.ones(n_fit, 1), torch.ones(n_test, 1)
+    x_fit, x_test = torch.cat([z_fit, ones[0]], 1), torch.cat([latents.z, ones[1]], 1)
+
+    def r2(pred: torch.Tensor, true: torch.Tensor) -> float:
+        return float(1 - (pred - true).pow(2).sum() / (true - true.mean(0)).pow(2).sum())
+
+    out = {}
+    for band in range(codec.sh_degree + 1):
+        sl = slice(band * band, (band + 1) ** 2)
+        y_fit, y_test = fit.sh[:, sl].reshape(n_fit, -1), test.sh[:, sl].reshape(n_test, -1)
+        weights = torch.linalg.lstsq(x_fit, y_fit).solution
+        out[f"band {band}"] = (r2(x_test @ weights, y_test), r2(decoded.sh[:, sl].reshape(n_test, -1), y_test))
+    return out
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scenes", default="fruit_drops_sh3.ply")
@@ -80,6 +106,15 @@ def main() -> None:
         print("|---|" + "---:|" * len(a.models))
         for key in next(iter(results.values())):
             print(f"| {key} | " + " | ".join(f"{results[m][key]:.2f}" for m in a.models) + " |")
+    probes = {m: band_probe(m) for m in a.models if vae.load(m).sh_degree > 0}
+    if probes:
+        print("\nSH information in the latent (random training Gaussians): R^2 of a linear probe z -> band "
+              "coefficients / R^2 of the decoded coefficients\n")
+        print("| band | " + " | ".join(probes) + " |")
+        print("|---|" + "---:|" * len(probes))
+        for band in next(iter(probes.values())):
+            print(f"| {band} | " + " | ".join(f"{probes[m][band][0]:.3f} / {probes[m][band][1]:.3f}"
+                                              for m in probes) + " |")
 
 
 if __name__ == "__main__":
