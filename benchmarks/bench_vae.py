@@ -16,6 +16,7 @@ import numpy as np
 import torch
 from scipy.optimize import linear_sum_assignment
 
+from splatfield import vae
 from splatfield.field import sample
 from splatfield.splats import Splats
 from splatfield.vae import VAECodec
@@ -93,21 +94,26 @@ def _train_step(model: SFVAE | ParamVAE, opt: torch.optim.Optimizer, cfg: TrainC
 
 def bench_training(batch: int, repeat: int) -> None:
     print(f"training steps (batch {batch}, sample fields + forward + backward + AdamW)")
-    for model_name, loss in (("sfvae", "chamfer"), ("sfvae", "w2"), ("param", "none"), ("param", "w2")):
-        cfg = TrainConfig(model=model_name, loss=loss, batch_size=batch)
+    shipped = dict(geometry="affine", matching="direction", pooling="max+mean")  # docs/TRAINING.md
+    cases = (("sfvae", "chamfer", {}), ("sfvae", "chamfer", shipped), ("sfvae", "w2", {}), ("param", "none", {}),
+             ("param", "w2", {}))
+    for model_name, loss, extra in cases:
+        cfg = TrainConfig(model=model_name, loss=loss, batch_size=batch, **extra)
         torch.manual_seed(0)
         model = cfg.build_model()
         opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
         step = _train_step(model, opt, cfg, torch.Generator().manual_seed(1), batch)
-        show(f"{model_name} ({count_parameters(model)} params), loss {loss}", rate(step, batch, repeat), "samples")
+        label = f"{model_name} ({count_parameters(model)} params), loss {loss}" + (" (shipped recipe)" if extra else "")
+        show(label, rate(step, batch, repeat), "samples")
 
 
 def bench_codec(n: int, repeat: int) -> None:
     print(f"encode + decode of {n} Gaussians (SH 0; SF-VAE includes sampling and inversion)")
     s = random_training_splats(n, 0, torch.Generator().manual_seed(2))
-    for model in (SFVAE(), ParamVAE()):
-        codec = VAECodec(model, "bench", chunk_size=4096)
-        show(f"{model.kind} encode+decode", rate(lambda c=codec: c.decode(c.encode(s)), n, repeat), "Gaussians")
+    codecs = [(f"{name} (shipped)", vae.load(name)) for name in ("sfvae-sh0", "param-sh0")]
+    codecs.append(("sfvae, per-point geometry (untrained)", VAECodec(SFVAE(pooling="max+mean"), "bench")))
+    for label, codec in codecs:
+        show(f"{label} encode+decode", rate(lambda c=codec: c.decode(c.encode(s)), n, repeat), "Gaussians")
 
 
 def main() -> None:
