@@ -24,8 +24,8 @@ from torch.utils.data import BatchSampler, DataLoader, RandomSampler, TensorData
 
 import splatfield as sf
 from splatfield import vae
-from splatfield.camera import orbit_cameras
 from splatfield.imageio import contact_sheet, save_image
+from splatfield.orbit import orbit_cameras
 from splatfield.render import render
 from splatfield.vae import latent_space as ls
 from splatfield.vae.dataset import LatentDataset, save_latents

@@ -17,8 +17,8 @@ import torch
 
 import splatfield as sf
 from splatfield import vae
-from splatfield.camera import orbit_cameras
 from splatfield.compare import compare_scenes
+from splatfield.orbit import orbit_cameras
 
 REPO = Path(__file__).resolve().parents[1]
 

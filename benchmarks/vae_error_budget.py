@@ -21,8 +21,8 @@ import torch
 
 import splatfield as sf
 from splatfield import vae
-from splatfield.camera import orbit_cameras
 from splatfield.compare import compare_scenes
+from splatfield.orbit import orbit_cameras
 from splatfield.splats import Splats
 from splatfield.vae.models import canonical_rotation
 

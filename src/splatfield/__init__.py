@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
-from . import sh
-from ._threads import share_thread_budget
-from .camera import Camera, load_cameras, orbit_cameras, save_cameras
+from . import (
+    _threads,  # noqa: F401  (applies OMP_NUM_THREADS to torch and numba on import)
+    sh,
+)
+from .camera import Camera
 from .errors import CameraFormatError, SplatfieldError, SplatFormatError, SplatValidationError
 from .io import load, save
+from .io.cameras import load_cameras, save_cameras
+from .orbit import orbit_cameras
 from .render import RenderOutput, render  # eager: binds `sf.render` to the function, not the subpackage
 from .splats import Splats
-
-share_thread_budget()
 
 __version__ = "0.1.0"
 
@@ -18,7 +20,7 @@ __version__ = "0.1.0"
 def __getattr__(name: str):  # heavy submodules load on first use
     import importlib
 
-    if name in ("metrics", "example", "field", "vae", "compare"):
+    if name in ("metrics", "example", "field", "vae", "compare", "views"):
         return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'splatfield' has no attribute {name!r}")
 

@@ -23,3 +23,7 @@ def share_thread_budget() -> None:
     n = min(int(value), numba.config.NUMBA_NUM_THREADS)
     numba.set_num_threads(n)  # starts numba's pool first...
     torch.set_num_threads(n)  # ...so torch's count is set after the pool reset it
+
+
+# Every entry into splatfield imports this module first (splatfield/__init__.py), so the budget holds from the start.
+share_thread_budget()

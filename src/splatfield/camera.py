@@ -1,17 +1,15 @@
-"""Pinhole cameras (OpenCV convention: x right, y down, z forward) and automatic framing."""
+"""The pinhole camera type (OpenCV convention: x right, y down, z forward). Camera files are read and written
+by :mod:`splatfield.io.cameras`; automatic framing is :mod:`splatfield.orbit`."""
 
 from __future__ import annotations
 
-import json
 import math
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 import torch
 
-from ._atomic import atomic_write
 from .errors import CameraFormatError
 
 
@@ -147,105 +145,3 @@ class Camera:
             raise CameraFormatError(f"camera entry lacks the field {e.args[0]!r}") from None
         except (TypeError, ValueError) as e:
             raise CameraFormatError(f"bad camera entry: {e}") from None
-
-
-CAMERA_JSON_FORMAT = "splatfield-cameras"
-
-
-def save_cameras(cameras: Sequence[Camera], path: str | os.PathLike) -> None:
-    """Write cameras to splatfield's JSON camera file (atomically)."""
-    doc = {"format": CAMERA_JSON_FORMAT, "version": 1, "convention": "opencv",
-           "cameras": [c.to_dict() for c in cameras]}
-    with atomic_write(path, "w", encoding="utf-8") as f:
-        json.dump(doc, f, indent=1)
-
-
-def load_cameras(path: str | os.PathLike) -> list[Camera]:
-    """Read splatfield's JSON camera file, a NeRF ``transforms.json``, a COLMAP model folder/file or a
-    Middlebury multi-view ``*_par.txt`` file."""
-    path = os.fspath(path)
-    if path.endswith("_par.txt"):
-        from .io.middlebury import read_middlebury_par
-
-        return read_middlebury_par(path)
-    if os.path.isdir(path) or path.endswith((".bin", ".txt")):
-        from .io.colmap import read_colmap_cameras
-
-        return read_colmap_cameras(path)
-    try:
-        with open(path, encoding="utf-8") as f:
-            doc = json.load(f)
-    except FileNotFoundError:
-        raise
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise CameraFormatError(f"{path}: not a JSON camera file ({e})") from None
-    if isinstance(doc, dict) and "frames" in doc:
-        from .io.nerf import read_transforms_json
-
-        return read_transforms_json(path)
-    if not isinstance(doc, dict) or not isinstance(doc.get("cameras"), list):
-        raise CameraFormatError(f"{path}: expected an object with a 'cameras' list (splatfield camera JSON)")
-    cams = [Camera.from_dict(c) for c in doc["cameras"]]
-    if not cams:
-        raise CameraFormatError(f"{path}: the camera list is empty")
-    return cams
-
-
-# ---------------------------------------------------------------------- automatic framing
-def robust_bounds(means: torch.Tensor | np.ndarray, quantile: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
-    """(lo, hi) per-axis quantile bounds of splat centres, ignoring far-away floaters."""
-    pts = means.detach().cpu().numpy() if isinstance(means, torch.Tensor) else np.asarray(means)
-    if len(pts) == 0:
-        raise ValueError("cannot frame an empty scene")
-    pts = pts.astype(np.float64)
-    if len(pts) > 200_000:  # quantiles of a strided subsample are as robust and far cheaper
-        pts = pts[:: len(pts) // 200_000]
-    return np.quantile(pts, quantile, axis=0), np.quantile(pts, 1 - quantile, axis=0)
-
-
-def orbit_cameras(
-    splats: object,
-    n: int,
-    width: int = 640,
-    height: int = 480,
-    fov_y_degrees: float = 50.0,
-    elevation_degrees: float = 20.0,
-    up: Sequence[float] = (0.0, -1.0, 0.0),
-    distance_factor: float = 1.0,
-) -> list[Camera]:
-    """``n`` cameras on a circle around the scene, each looking at its robust centre.
-
-    The scene's extent is taken from 2%-98% quantiles of the splat centres so that floaters far
-    from the content do not shrink it to a dot; the distance is chosen so the bounding sphere of
-    that box fills the narrower field of view. Works for scenes of any scale.
-
-    Args:
-        splats: a :class:`~splatfield.Splats` (or an (N, 3) array of centres).
-        n: number of views (>= 1), evenly spaced in azimuth.
-    """
-    if n < 1:
-        raise ValueError(f"need at least one view, got {n}")
-    means = splats.means if hasattr(splats, "means") else splats
-    lo, hi = robust_bounds(means)
-    center = (lo + hi) / 2
-    radius = max(float(np.linalg.norm(hi - lo)) / 2, 1e-6)
-    up_v = np.array(up, dtype=np.float64)
-    if up_v.shape != (3,) or not np.isfinite(up_v).all() or np.linalg.norm(up_v) == 0:
-        raise ValueError(f"up must be a finite non-zero 3-vector, got {up!r}")
-    up_v /= np.linalg.norm(up_v)
-    # two unit vectors spanning the horizontal plane
-    helper = np.array([1.0, 0, 0]) if abs(up_v[0]) < 0.9 else np.array([0, 0, 1.0])
-    e1 = np.cross(up_v, helper)
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(up_v, e1)
-    fy = 0.5 * height / math.tan(math.radians(fov_y_degrees) / 2)
-    fov_min = 2 * math.atan(min(width, height) / (2 * fy))
-    dist = distance_factor * radius / math.sin(fov_min / 2)
-    el = math.radians(elevation_degrees)
-    cams = []
-    for i in range(n):
-        az = 2 * math.pi * i / n
-        direction = math.cos(el) * (math.cos(az) * e1 + math.sin(az) * e2) + math.sin(el) * up_v
-        eye = center + dist * direction
-        cams.append(Camera.look_at(eye, center, up_v, width, height, fov_y_degrees, name=f"orbit_{i:03d}"))
-    return cams

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from .camera import robust_bounds
+from .orbit import robust_bounds
 from .splats import Splats
 
 

@@ -9,8 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from splatfield.camera import Camera, load_cameras
+from splatfield.camera import Camera
 from splatfield.errors import CameraFormatError
+from splatfield.io.cameras import load_cameras
 from splatfield.io.colmap import (
     qvec_to_rotation,
     read_colmap_cameras,

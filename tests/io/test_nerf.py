@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from splatfield.camera import load_cameras
 from splatfield.errors import CameraFormatError
+from splatfield.io.cameras import load_cameras
 from splatfield.io.nerf import read_transforms_json
 
 # a camera at (0, 0, 4) looking down -z (OpenGL: the camera looks along its -z), y up

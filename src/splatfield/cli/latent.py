@@ -9,7 +9,7 @@ from typing import Annotated
 
 import typer
 
-from . import CamerasOption, SpzFrame, SpzFrameOption, _cameras, _format_options, _load, _progress, console
+from ._app import CamerasOption, SpzFrame, SpzFrameOption, _cameras, _format_options, _load, _progress, console
 from .vae import vae_app
 
 SfvaeOption = Annotated[str | None, typer.Option(
@@ -160,7 +160,7 @@ def interpolate_cmd(
     if single:
         strip = morph_strip(frames, index=0, tile=tile)
     else:
-        from ..camera import orbit_cameras
+        from ..orbit import orbit_cameras
         from ..splats import Splats
         from ..vae.latent_space import interpolate
 
@@ -226,9 +226,9 @@ def cluster_cmd(
 
 def _write_cluster_outputs(out: Path, splats, truth, labels: dict, width: int, height: int) -> None:
     from .. import save
-    from ..camera import orbit_cameras
     from ..imageio import contact_sheet, save_image
     from ..io import ply
+    from ..orbit import orbit_cameras
     from ..render import render
     from ..vae.latent_space import false_colour
 

@@ -9,7 +9,7 @@ from typing import Annotated
 
 import typer
 
-from . import CamerasOption, SpzFrame, SpzFrameOption, _format_options, _load, _progress, app, console
+from ._app import CamerasOption, SpzFrame, SpzFrameOption, _format_options, _load, _progress, app, console
 
 vae_app = typer.Typer(help="Train and evaluate Gaussian-embedding models (SF-VAE and the parametric baseline).",
                       no_args_is_help=True)

@@ -23,7 +23,7 @@ from torch.utils.data import Dataset
 
 from .._atomic import atomic_write
 from ..errors import SplatfieldError
-from . import Latents
+from .codec import Latents
 
 NO_LABEL = -1  # label of Gaussians whose file has neither a labels array nor a per-file label
 

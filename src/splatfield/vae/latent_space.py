@@ -37,7 +37,7 @@ from torch import Tensor
 from ..camera import Camera
 from ..errors import SplatfieldError
 from ..splats import Splats, quat_to_rotmat, rotmat_to_quat
-from . import Latents, VAECodec
+from .codec import Latents, VAECodec
 
 # (stage, done, total): progress of a long study, e.g. ("decode sfvae sigma=0.1", 40000, 152746)
 StageProgress = Callable[[str, int, int], None]
@@ -662,7 +662,7 @@ def composite(a: Splats, b: Splats, normalise: bool = True, gap: float = 0.25) -
     Returns:
         splats (Na + Nb) and labels (Na + Nb,) int64.
     """
-    from ..camera import robust_bounds
+    from ..orbit import robust_bounds
 
     parts = []
     for s in (a, b):

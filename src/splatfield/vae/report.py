@@ -60,9 +60,10 @@ def evaluate_scenes(
     map of the first model) under it.
     """
     from .. import vae
-    from ..camera import load_cameras, orbit_cameras
     from ..compare import compare_scenes
     from ..imageio import contact_sheet, error_map, save_image
+    from ..io.cameras import load_cameras
+    from ..orbit import orbit_cameras
 
     rows, figures = [], []
     if out_dir is not None:

@@ -351,9 +351,9 @@ def load_model(path: str | Path, device: str | torch.device = "cpu") -> tuple[SF
 
 def _load_init(model: SFVAE | ParamVAE, init: str) -> None:
     """Copy the weights of the trained model ``init`` into ``model``; the architectures must match."""
-    from . import _model_file
+    from .model_file import resolve_model_file
 
-    path, _ = _model_file(init)
+    path, _ = resolve_model_file(init)
     source, _ = load_model(path)
     if source.config != model.config:
         mine, theirs = model.config, source.config

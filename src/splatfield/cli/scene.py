@@ -1,0 +1,177 @@
+"""Scene commands: info, convert, render, compare, example."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from ._app import (
+    CamerasOption,
+    SpzFrame,
+    SpzFrameOption,
+    _background,
+    _cameras,
+    _format_options,
+    _load,
+    _progress,
+    app,
+    console,
+)
+
+
+@app.command()
+def info(
+    file: Annotated[Path, typer.Argument(help="A splat file (.ply, .compressed.ply, .spz, .splat).")],
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+    spz_frame: SpzFrameOption = SpzFrame.rdf,
+) -> None:
+    """Count, SH degree, format, bounds and opacity / scale statistics of a scene.
+
+    Example: [bold]splatfield info scene.ply --json[/bold]
+    """
+    from ..io import detect_format
+    from ..summary import summarize
+
+    splats = _load(file, spz_frame)
+    summary = summarize(splats, detect_format(file))
+    summary["file"] = str(file)
+    summary["file_bytes"] = file.stat().st_size
+    if as_json:
+        print(json.dumps(summary, indent=1))
+        return
+    table = Table(title=str(file), show_header=False)
+    table.add_row("format", str(summary["format"]))
+    table.add_row("splats", f"{summary['count']:,}")
+    table.add_row("SH degree", str(summary["sh_degree"]))
+    table.add_row("file size", f"{summary['file_bytes'] / 1e6:.2f} MB")
+    if summary["count"]:
+        b = summary["bounds"]
+        fmt3 = lambda v: "(" + ", ".join(f"{x:.3g}" for x in v) + ")"  # noqa: E731
+        table.add_row("bounds", f"{fmt3(b['min'])} .. {fmt3(b['max'])}")
+        table.add_row("robust bounds (2-98%)", f"{fmt3(b['robust_min'])} .. {fmt3(b['robust_max'])}")
+        o, s = summary["opacity"], summary["scale"]
+        table.add_row("opacity min / median / max", f"{o['min']:.3g} / {o['median']:.3g} / {o['max']:.3g}")
+        table.add_row("largest scale min / median / max", f"{s['min']:.3g} / {s['median']:.3g} / {s['max']:.3g}")
+    Console().print(table)
+
+
+@app.command()
+def convert(
+    src: Annotated[Path, typer.Argument(help="Input splat file.")],
+    dst: Annotated[Path, typer.Argument(help="Output file; the format comes from its extension.")],
+    sh_degree: Annotated[int | None, typer.Option(help="Truncate or zero-pad SH to this degree (0-3).")] = None,
+    spz_frame: SpzFrameOption = SpzFrame.rdf,
+) -> None:
+    """Convert between splat formats (.ply, .compressed.ply, .spz, .splat).
+
+    Example: [bold]splatfield convert scene.ply scene.spz --sh-degree 2[/bold]
+    """
+    from .. import save
+
+    splats = _load(src, spz_frame)
+    if sh_degree is not None:
+        if not 0 <= sh_degree <= 3:
+            raise typer.BadParameter(f"--sh-degree must be 0..3, got {sh_degree}")
+        splats = splats.with_sh_degree(sh_degree)
+    save(splats, dst, **_format_options(dst, spz_frame))
+    console.print(f"wrote {dst} ({len(splats):,} splats, SH degree {splats.sh_degree})")
+
+
+@app.command()
+def render(
+    file: Annotated[Path, typer.Argument(help="A splat file.")],
+    out: Annotated[Path, typer.Option("--out", help="Output folder (created).")],
+    views: Annotated[int, typer.Option(help="Number of orbit views (ignored with --cameras).")] = 8,
+    width: Annotated[int, typer.Option(help="Image width for orbit views.")] = 640,
+    height: Annotated[int, typer.Option(help="Image height for orbit views.")] = 480,
+    cameras: CamerasOption = None,
+    background: Annotated[str, typer.Option(help="Background colour r,g,b in [0,1].")] = "0,0,0",
+    antialiased: Annotated[bool, typer.Option(help="Mip-Splatting style antialiasing.")] = False,
+    spz_frame: SpzFrameOption = SpzFrame.rdf,
+) -> None:
+    """Render a scene to PNGs, with the cameras used (cameras.json) and a contact sheet.
+
+    Example: [bold]splatfield render scene.ply --out renders/ --views 12 --width 1280 --height 720[/bold]
+    """
+    from ..views import render_views
+
+    bg = _background(background)
+    splats = _load(file, spz_frame)
+    cams = _cameras(splats, cameras, views, width, height)
+    with _progress() as progress:
+        task = progress.add_task("rendering", total=len(cams))
+        render_views(splats, cams, out, bg, antialiased, on_view=lambda _: progress.advance(task))
+    console.print(f"wrote {len(cams)} views, cameras.json and contact_sheet.png to {out}")
+
+
+@app.command()
+def compare(
+    a: Annotated[Path, typer.Argument(help="Reference scene.")],
+    b: Annotated[Path, typer.Argument(help="Scene to compare against the reference.")],
+    views: Annotated[int, typer.Option(help="Number of orbit views, framed on A (ignored with --cameras).")] = 8,
+    width: Annotated[int, typer.Option(help="Image width for orbit views.")] = 640,
+    height: Annotated[int, typer.Option(help="Image height for orbit views.")] = 480,
+    cameras: CamerasOption = None,
+    background: Annotated[str, typer.Option(help="Background colour r,g,b in [0,1].")] = "0,0,0",
+    out: Annotated[Path | None, typer.Option(help="Also write A | B | error-map images here.")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print {psnr, ssim, lpips, views} as JSON.")] = False,
+    spz_frame: SpzFrameOption = SpzFrame.rdf,
+) -> None:
+    """Render two scenes from the same cameras; report PSNR, SSIM and LPIPS per view and their means.
+
+    Example: [bold]splatfield compare original.ply compressed.spz --views 8 --json[/bold]
+    """
+    from ..compare import compare_scenes
+    from ..imageio import contact_sheet, error_map, save_image
+
+    bg = _background(background)
+    sa, sb = _load(a, spz_frame), _load(b, spz_frame)
+    cams = _cameras(sa, cameras, views, width, height)
+    with _progress() as progress:
+        task = progress.add_task("comparing", total=len(cams))
+        result = compare_scenes(sa, sb, cams, bg, keep_renders=out is not None,
+                                on_view=lambda _: progress.advance(task))
+    if out is not None:
+        from ..io.cameras import save_cameras
+
+        out.mkdir(parents=True, exist_ok=True)
+        for i, (ia, ib) in enumerate(zip(result.renders_a, result.renders_b, strict=True)):
+            save_image(contact_sheet([ia, ib, error_map(ia, ib)], ["A", "B", "|A-B|"], columns=3,
+                                     max_tile_width=ia.shape[1]), out / f"compare_{i:03d}.png")
+        save_cameras(cams, out / "cameras.json")
+    if as_json:
+        print(json.dumps(result.to_dict(), indent=1))
+        return
+    table = Table(title=f"{a.name} vs {b.name}")
+    for col in ("view", "PSNR (dB)", "SSIM", "LPIPS"):
+        table.add_column(col, justify="right")
+    for v in result.views:
+        table.add_row(v["name"], f"{v['psnr']:.2f}", f"{v['ssim']:.4f}", f"{v['lpips']:.4f}")
+    table.add_row("[bold]mean", f"[bold]{result.psnr:.2f}", f"[bold]{result.ssim:.4f}", f"[bold]{result.lpips:.4f}")
+    Console().print(table)
+
+
+@app.command()
+def example(
+    out: Annotated[Path, typer.Argument(help="Output splat file (any supported extension).")],
+    sh_degree: Annotated[int, typer.Option(help="SH degree of the scene (0-3).")] = 3,
+    seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
+) -> None:
+    """Write the procedural demo scene: a striped torus knot, a checkered floor and glossy spheres.
+
+    Example: [bold]splatfield example demo.ply[/bold]
+    """
+    from .. import save
+    from ..example import example_scene
+
+    if not 0 <= sh_degree <= 3:
+        raise typer.BadParameter(f"--sh-degree must be 0..3, got {sh_degree}")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    splats = example_scene(sh_degree, seed)
+    save(splats, out)
+    console.print(f"wrote {out} ({len(splats):,} splats, SH degree {sh_degree})")
