@@ -24,9 +24,12 @@ from torch.utils.data import BatchSampler, DataLoader, RandomSampler, TensorData
 
 import splatfield as sf
 from splatfield import vae
+from splatfield.edit import colour_by_label, side_by_side
 from splatfield.imageio import contact_sheet, save_image
 from splatfield.orbit import orbit_cameras
+from splatfield.plots import line_plot
 from splatfield.render import render
+from splatfield.segment import standardise
 from splatfield.vae import latent_space as ls
 from splatfield.vae.dataset import LatentDataset, save_latents
 
@@ -66,7 +69,7 @@ def run_robustness(codecs: dict, args, out: Path) -> dict:
     res["total_seconds"] = time.perf_counter() - t0
     res["scene"] = Path(args.robust_scene).name
     res["subsample"] = args.robust_subsample
-    save_image(ls.line_plot(res["sigmas"], {n: res[n] for n in codecs}, f"latent noise: {res['scene']}",
+    save_image(line_plot(res["sigmas"], {n: res[n] for n in codecs}, f"latent noise: {res['scene']}",
                             "sigma (x per-dimension spread)", "PSNR vs original (dB)"), out / "robustness.png")
     return res
 
@@ -93,7 +96,7 @@ def run_interpolation(codecs: dict, args, out: Path) -> dict:
 
 def run_clustering(codecs: dict, args, out: Path) -> dict:
     a, b = (sf.load(SCENES / n) for n in args.cluster_scenes)
-    splats, truth = ls.composite(a, b)
+    splats, truth = side_by_side([a, b])
     t0 = time.perf_counter()
     study = ls.cluster_study(splats, truth, codecs, seed=0, position_weight=1.0)
     study["seconds"] = time.perf_counter() - t0
@@ -102,7 +105,7 @@ def run_clustering(codecs: dict, args, out: Path) -> dict:
     panels, names = [], []
     for name, lab in [("truth", {"features": truth})] + list(labels.items()):
         for key, value in lab.items():
-            panels.append(render(ls.false_colour(splats, value), cam).rgb.clamp(0, 1))
+            panels.append(render(colour_by_label(splats, value), cam).rgb.clamp(0, 1))
             names.append(name if key == "features" else f"{name} +position")
     save_image(contact_sheet(panels, names, columns=4, max_tile_width=320), out / "clusters.png")
     study["scenes"] = list(args.cluster_scenes)
@@ -184,7 +187,7 @@ def run_dataset_example(codecs: dict, args) -> dict:
             ds = LatentDataset(files)
             res[name] = _train_classifier(ds.z, ds.labels)
     degree = max(c.sh_degree for c in codecs.values())
-    theta = ls.standardise(torch.cat([ls.theta_features(s.with_sh_degree(degree)) for s in scenes]))
+    theta = standardise(torch.cat([ls.theta_features(s.with_sh_degree(degree)) for s in scenes]))
     labels = torch.cat([torch.full((len(s),), i, dtype=torch.int64) for i, s in enumerate(scenes)])
     res["theta"] = _train_classifier(theta, labels)
     return res

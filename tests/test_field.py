@@ -16,8 +16,9 @@ from splatfield.field import (
     sphere_template,
     thin_floor,
 )
+from splatfield.geometry import quat_to_rotmat, rotmat_to_quat
 from splatfield.sh import num_sh_coeffs, sh_basis
-from splatfield.splats import Splats, quat_to_rotmat, rotmat_to_quat
+from splatfield.splats import Splats
 
 F64 = torch.float64
 

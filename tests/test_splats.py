@@ -4,7 +4,7 @@ import torch
 
 from splatfield import Splats, SplatValidationError
 from splatfield.example import random_splats
-from splatfield.splats import quat_to_rotmat, rotmat_to_quat
+from splatfield.geometry import quat_to_rotmat, rotmat_to_quat
 
 
 def test_shapes_are_checked_and_errors_name_the_field():

@@ -95,7 +95,7 @@ def example_scene(sh_degree: int = 3, seed: int = 0) -> Splats:
 
 
 def _make(pos, rot, log_scale, rgb, opacity_logit, sh_degree, g) -> Splats:
-    from .splats import rotmat_to_quat
+    from .geometry import rotmat_to_quat
 
     n = len(pos)
     sh = torch.zeros(n, num_sh_coeffs(sh_degree), 3)

@@ -54,8 +54,9 @@ from numba import njit, prange
 from torch import Tensor
 
 from .errors import SplatfieldError
+from .geometry import quat_to_rotmat, quat_to_rotmat_into, rotmat_to_quat
 from .sh import MAX_SH_DEGREE, SH_CONSTANTS_F64, num_sh_coeffs, sh_basis, sh_basis_into
-from .splats import Splats, quat_to_rotmat, quat_to_rotmat_into, rotmat_to_quat, row_index
+from .splats import Splats, row_index
 
 DEFAULT_N_POINTS = 144
 DEFAULT_RADIUS = 1.0

@@ -2,91 +2,19 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
 import torch
-from numba import njit
 from torch import Tensor
 
 from .errors import SplatValidationError
+from .geometry import quat_to_rotmat
 from .sh import num_sh_coeffs, sh_degree_from_coeffs
 
 FIELD_NAMES = ("means", "quats", "log_scales", "opacity_logits", "sh")
-
-
-def quat_to_rotmat(quats: Tensor) -> Tensor:
-    """Rotation matrices of (not necessarily unit) quaternions.
-
-    Args:
-        quats: (..., 4) as (w, x, y, z).
-
-    Returns:
-        (..., 3, 3); column j is the world direction of the Gaussian's local axis j.
-    """
-    w, x, y, z = torch.nn.functional.normalize(quats, dim=-1).unbind(-1)
-    return torch.stack(
-        [
-            1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
-        ],
-        dim=-1,
-    ).reshape(*quats.shape[:-1], 3, 3)
-
-
-@njit(cache=True, inline="always")
-def quat_to_rotmat_into(qw: float, qx: float, qy: float, qz: float, rot: np.ndarray) -> float:
-    """Numba twin of :func:`quat_to_rotmat` for one quaternion: writes the (3, 3) matrix into ``rot``.
-
-    Same expressions and normalisation (torch's eps, 1e-12); returns the quaternion's norm, which the
-    renderer's backward pass needs. Inlined into the kernels of ``splatfield.field`` and
-    ``splatfield.render``, whose numba caches do not notice edits here: clear them after one.
-    """
-    nrm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-    inv = 1.0 / max(nrm, 1e-12)
-    w, x, y, z = qw * inv, qx * inv, qy * inv, qz * inv
-    rot[0, 0] = 1.0 - 2.0 * (y * y + z * z)
-    rot[0, 1] = 2.0 * (x * y - w * z)
-    rot[0, 2] = 2.0 * (x * z + w * y)
-    rot[1, 0] = 2.0 * (x * y + w * z)
-    rot[1, 1] = 1.0 - 2.0 * (x * x + z * z)
-    rot[1, 2] = 2.0 * (y * z - w * x)
-    rot[2, 0] = 2.0 * (x * z - w * y)
-    rot[2, 1] = 2.0 * (y * z + w * x)
-    rot[2, 2] = 1.0 - 2.0 * (x * x + y * y)
-    return nrm
-
-
-def rotmat_to_quat(rotmats: Tensor) -> Tensor:
-    """Unit quaternions (w, x, y, z) with w >= 0 of rotation matrices (..., 3, 3) -> (..., 4).
-
-    Uses the numerically stable branch (largest of w, x, y, z) per matrix.
-    """
-    m = rotmats
-    m00, m11, m22 = m[..., 0, 0], m[..., 1, 1], m[..., 2, 2]
-    trace = torch.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22], -1)
-    best = trace.argmax(-1)
-    s = torch.sqrt(trace.gather(-1, best.unsqueeze(-1)).squeeze(-1).clamp_min(1e-12)) * 2  # 4 * |component|
-    cand = torch.stack(
-        [
-            torch.stack([s / 4, (m[..., 2, 1] - m[..., 1, 2]) / s, (m[..., 0, 2] - m[..., 2, 0]) / s,
-                         (m[..., 1, 0] - m[..., 0, 1]) / s], -1),
-            torch.stack([(m[..., 2, 1] - m[..., 1, 2]) / s, s / 4, (m[..., 0, 1] + m[..., 1, 0]) / s,
-                         (m[..., 0, 2] + m[..., 2, 0]) / s], -1),
-            torch.stack([(m[..., 0, 2] - m[..., 2, 0]) / s, (m[..., 0, 1] + m[..., 1, 0]) / s, s / 4,
-                         (m[..., 1, 2] + m[..., 2, 1]) / s], -1),
-            torch.stack([(m[..., 1, 0] - m[..., 0, 1]) / s, (m[..., 0, 2] + m[..., 2, 0]) / s,
-                         (m[..., 1, 2] + m[..., 2, 1]) / s, s / 4], -1),
-        ],
-        -2,
-    )
-    q = cand.gather(-2, best[..., None, None].expand(*best.shape, 1, 4)).squeeze(-2)
-    q = torch.where(q[..., :1] < 0, -q, q)
-    return torch.nn.functional.normalize(q, dim=-1)
 
 
 def row_index(index: Any, n: int, device: torch.device) -> Any:

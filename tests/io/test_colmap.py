@@ -8,16 +8,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from splatfield.camera import Camera
 from splatfield.errors import CameraFormatError
+from splatfield.geometry import quat_to_rotmat
 from splatfield.io.cameras import load_cameras
-from splatfield.io.colmap import (
-    qvec_to_rotation,
-    read_colmap_cameras,
-    rotation_to_qvec,
-    write_colmap_cameras,
-)
+from splatfield.io.colmap import read_colmap_cameras, write_colmap_cameras
+
+
+def _rotation(qvec: np.ndarray) -> np.ndarray:
+    return quat_to_rotmat(torch.from_numpy(np.asarray(qvec, dtype=np.float64))).numpy()
 
 
 def _random_rotation(rng: np.random.Generator) -> np.ndarray:
@@ -55,21 +56,6 @@ def _qvec_of(theta: float, axis) -> np.ndarray:
     return np.array([np.cos(theta / 2), *(np.sin(theta / 2) * axis)])
 
 
-def test_quaternion_conventions():
-    # 90 degrees about z maps x to y (w, x, y, z order, right-handed)
-    rot = qvec_to_rotation(_qvec_of(np.pi / 2, [0, 0, 1]))
-    np.testing.assert_allclose(rot @ [1, 0, 0], [0, 1, 0], atol=1e-12)
-    rng = np.random.default_rng(1)
-    for _ in range(20):
-        r = _random_rotation(rng)
-        q = rotation_to_qvec(r)
-        assert q[0] >= 0 and np.linalg.norm(q) == pytest.approx(1)
-        np.testing.assert_allclose(qvec_to_rotation(q), r, atol=1e-12)
-    # a rotation by pi (w = 0) still inverts
-    r = qvec_to_rotation(_qvec_of(np.pi, [1, 2, 3]))
-    np.testing.assert_allclose(qvec_to_rotation(rotation_to_qvec(r)), r, atol=1e-12)
-
-
 def test_binary_model(tmp_path):
     q1, q2 = _qvec_of(0.3, [0, 1, 0]), _qvec_of(-1.1, [1, 1, 0])
     _write_bin(
@@ -85,7 +71,7 @@ def test_binary_model(tmp_path):
     assert (a.fx, a.fy, a.cx, a.cy, a.width, a.height) == (500.0, 510.0, 320.0, 240.0, 640, 480)
     assert (b.fx, b.fy, b.cx, b.cy, b.width, b.height) == (700.0, 700.0, 400.0, 300.0, 800, 600)
     # the stored quaternion need not be unit length
-    np.testing.assert_allclose(a.rotation, qvec_to_rotation(q1), atol=1e-12)
+    np.testing.assert_allclose(a.rotation, _rotation(q1), atol=1e-12)
     np.testing.assert_allclose(a.translation, [1.0, -2.0, 0.5])
     # qvec/tvec are world-to-camera: the camera centre maps to the origin
     np.testing.assert_allclose(b.rotation @ b.center + b.translation, 0, atol=1e-12)

@@ -140,7 +140,7 @@ def test_canonical_rotation_same_ellipsoid_and_unique():
     rot = s.rotations[:, :, perm]
     rot[:, :, 0] *= -1
     rot[:, :, 1] *= -1
-    from splatfield.splats import rotmat_to_quat
+    from splatfield.geometry import rotmat_to_quat
 
     q2, ls2 = canonical_rotation(-rotmat_to_quat(rot), s.log_scales[:, perm])
     assert torch.allclose(ls2, ls) and torch.allclose(q2, q, atol=1e-5)
@@ -185,14 +185,3 @@ def test_sfvae_affine_geometry_decodes_exact_ellipsoids():
     assert torch.equal(m2.decode(z), out)
     with pytest.raises(ValueError, match="geometry"):
         tiny_sfvae(geometry="spline")
-
-
-def test_orthogonal_factor_is_the_sampling_rotation():
-    from splatfield.splats import quat_to_rotmat
-    from splatfield.vae.models import _orthogonal_factor
-
-    rot = quat_to_rotmat(torch.nn.functional.normalize(torch.randn(5, 4), dim=-1))
-    scales = torch.rand(5, 3) + 0.01
-    perm = torch.tensor([[0.0, -1, 0], [0, 0, 1], [1, 0, 0]])  # a signed permutation of the template axes
-    a = rot * scales[:, None, :] @ perm
-    assert torch.allclose(_orthogonal_factor(a), rot @ perm, atol=1e-5)

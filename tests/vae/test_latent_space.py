@@ -1,5 +1,5 @@
-"""Latent-space studies: k-means / ARI, re-parameterisations and uniqueness, interpolation and smoothness,
-clustering outputs, robustness, generation and the plot, on tiny models trained for a few steps."""
+"""Latent-space studies: re-parameterisations and uniqueness, interpolation and smoothness, clustering,
+robustness and generation, on tiny models trained for a few steps and on constructed cases with known answers."""
 
 from __future__ import annotations
 
@@ -12,8 +12,9 @@ import torch
 import splatfield as sf
 from splatfield import vae
 from splatfield.camera import Camera
+from splatfield.edit import side_by_side
 from splatfield.field import sample
-from splatfield.sh import sh_to_rgb
+from splatfield.metrics import psnr
 from splatfield.splats import Splats
 from splatfield.vae import latent_space as ls
 from splatfield.vae.data import random_training_splats
@@ -33,41 +34,6 @@ def codecs(tmp_path_factory) -> dict:
 
 def gaussians(n: int, seed: int = 0, sh_degree: int = 0) -> Splats:
     return random_training_splats(n, sh_degree, torch.Generator().manual_seed(seed))
-
-
-# ------------------------------------------------------------------------------------------ k-means and ARI
-def test_ari_hand_computed_cases():
-    # contingency [[2, 1, 0], [0, 1, 2]]: index 2, row pairs 6, column pairs 3, E = 6*3/15 = 1.2, max 4.5
-    assert ls.adjusted_rand_index([0, 0, 0, 1, 1, 1], [0, 0, 1, 1, 2, 2]) == pytest.approx(0.8 / 3.3)
-    # index 1, row pairs 1, column pairs 2, E = 2/6, max 1.5
-    assert ls.adjusted_rand_index([0, 0, 1, 2], [0, 0, 1, 1]) == pytest.approx((1 - 1 / 3) / (1.5 - 1 / 3))
-    # perfectly crossed halves: index 0, below chance
-    assert ls.adjusted_rand_index([0, 0, 1, 1], [0, 1, 0, 1]) == pytest.approx(-0.5)
-
-
-def test_ari_identical_renamed_and_independent():
-    rng = np.random.default_rng(0)
-    a = rng.integers(0, 4, 5000)
-    assert ls.adjusted_rand_index(a, a) == 1.0
-    assert ls.adjusted_rand_index(a, (a + 1) % 4 * 10) == pytest.approx(1.0)  # names do not matter
-    assert abs(ls.adjusted_rand_index(a, rng.integers(0, 4, 5000))) < 0.01
-    assert ls.adjusted_rand_index(torch.zeros(10), torch.zeros(10)) == 1.0
-    with pytest.raises(ls.LatentSpaceError):
-        ls.adjusted_rand_index([0, 1], [0, 1, 1])
-
-
-def test_kmeans_separates_blobs_and_is_seeded():
-    g = torch.Generator().manual_seed(1)
-    centres = torch.tensor([[0.0] * 5, [6.0] + [0.0] * 4, [0.0, 6.0, 0.0, 0.0, 3.0]])
-    truth = torch.arange(3).repeat_interleave(200)
-    x = centres[truth] + torch.randn(600, 5, generator=g) * 0.5
-    res = ls.kmeans(x, 3, seed=0, chunk=128)  # chunking exercised
-    assert ls.adjusted_rand_index(res.labels, truth) == 1.0
-    assert res.centroids.shape == (3, 5) and res.inertia > 0
-    assert torch.equal(ls.kmeans(x, 3, seed=0).labels, res.labels)
-    assert ls.kmeans(x, 1).labels.unique().tolist() == [0]
-    with pytest.raises(ls.LatentSpaceError):
-        ls.kmeans(x, 0)
 
 
 # ------------------------------------------------------------------------------------------ uniqueness
@@ -105,15 +71,6 @@ def test_uniqueness_theta_is_not_invariant_sf_latents_are(codecs):
 
 
 # ------------------------------------------------------------------------------------------ interpolation
-def test_slerp_halfway_and_shorter_arc():
-    q0 = torch.tensor([[1.0, 0.0, 0.0, 0.0]])
-    q1 = torch.tensor([[math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4)]])  # 90 degrees about z
-    half = torch.tensor([[math.cos(math.pi / 8), 0.0, 0.0, math.sin(math.pi / 8)]])
-    assert torch.allclose(ls.slerp(q0, q1, 0.5), half, atol=1e-6)
-    assert torch.allclose(ls.slerp(q0, -q1, 0.5), half, atol=1e-6)  # -q1 is the same rotation
-    assert torch.allclose(ls.slerp(q0, q0, 0.3), q0)
-
-
 @pytest.mark.parametrize("method", ["theta", "theta_linear"])
 def test_theta_interpolation_endpoints_exact(method):
     a, b = gaussians(5, 0, 1), gaussians(5, 1, 1)
@@ -178,10 +135,29 @@ def test_interpolation_study_and_strip(codecs):
     assert (a.means == 0).all() and not torch.equal(a.quats, b.quats)
     study = ls.interpolation_study(a, b, codecs, steps=4)
     assert set(study["smoothness"]) == {"sfvae", "param", "theta", "theta_linear"}
-    for s in study["smoothness"].values():
-        assert s["count"] == 0 or s["median"] >= 1.0
+    assert all(s["count"] == 6 for s in study["smoothness"].values())
     strip = ls.morph_strip(study["frames"], index=0, tile=24)
     assert strip.dtype == np.uint8 and strip.shape[1] == 4 * 24 and strip.shape[0] == 4 * (24 + 14)
+
+
+def test_interpolation_study_knows_even_and_uneven_morphs():
+    # pairs that differ only in colour: theta morphs change the field's colours linearly, so every step has
+    # the same W2 (smoothness exactly 1); pairs whose turn is 180 degrees about a local axis: the linear
+    # quaternion path passes through |q| = 0 half-way, so theta_linear takes an uneven path while slerp does not
+    base = gaussians(4, seed=7)
+    recoloured = base.__class__(means=base.means, quats=base.quats, log_scales=base.log_scales,
+                                opacity_logits=base.opacity_logits, sh=base.sh + 0.4)
+    study = ls.interpolation_study(base, recoloured, {}, steps=5)
+    for method in ("theta", "theta_linear"):
+        assert study["smoothness"][method]["median"] == pytest.approx(1.0, abs=1e-3), method
+    turn = torch.tensor([[math.cos(1.2), math.sin(1.2), 0.0, 0.0]]).expand(4, 4)
+    turned = base.__class__(means=base.means, quats=torch.nn.functional.normalize(turn, dim=-1),
+                            log_scales=base.log_scales, opacity_logits=base.opacity_logits, sh=base.sh)
+    start = base.__class__(means=base.means, quats=torch.tensor([[1.0, 0, 0, 0]]).expand(4, 4),
+                           log_scales=base.log_scales, opacity_logits=base.opacity_logits, sh=base.sh)
+    study = ls.interpolation_study(start, turned, {}, steps=7)
+    assert study["smoothness"]["theta"]["median"] == pytest.approx(1.0, abs=2e-2)
+    assert study["smoothness"]["theta_linear"]["median"] > 1.1
 
 
 def test_strip_shows_tiny_gaussians():
@@ -210,34 +186,21 @@ def _two_groups() -> tuple[Splats, Splats]:
 
 def test_composite_and_cluster_study(codecs):
     a, b = _two_groups()
-    splats, truth = ls.composite(a, b)
-    assert len(splats) == 240 and truth.tolist() == [0] * 120 + [1] * 120
-    assert splats.means[truth == 0, 0].max() < splats.means[truth == 1, 0].min()  # side by side
+    splats, truth = side_by_side([a, b])
     study = ls.cluster_study(splats, truth, codecs, seed=0)
     assert study["k"] == 2 and set(study["ari"]) == {"sfvae", "param", "theta"}
     assert study["ari"]["theta"]["features"] == pytest.approx(1.0)  # colour and shape differ completely
     assert study["ari"]["theta"]["features+position"] == pytest.approx(1.0)
     for name in study["ari"]:
-        for key in ("features", "features+position"):
-            assert -1.0 <= study["ari"][name][key] <= 1.0
-            assert study["labels"][name][key].shape == (240,)
-
-
-def test_cluster_features_position_weight():
-    f = torch.randn(100, 6, dtype=torch.float64)
-    pos = torch.randn(100, 3, dtype=torch.float64) * 50
-    both = ls.cluster_features(f, pos, 1.0)
-    assert both.shape == (100, 9)
-    assert both[:, :6].pow(2).sum(1).mean() == pytest.approx(both[:, 6:].pow(2).sum(1).mean())
-    assert ls.cluster_features(f, pos, 0.0).shape == (100, 6)
-
-
-def test_false_colour(tmp_path):
-    s = gaussians(30, sh_degree=3)
-    labels = torch.arange(30) % 3
-    fc = ls.false_colour(s, labels)
-    assert fc.sh_degree == 0
-    assert torch.allclose(sh_to_rgb(fc.sh[:, 0]), torch.tensor(ls.PALETTE)[labels], atol=1e-6)
+        assert study["labels"][name]["features"].shape == (240,)
+    # with position weighted far above any feature, every method's clusters are the two separated scenes
+    by_place = ls.cluster_study(splats, truth, codecs, seed=0, position_weight=100.0)
+    for name in by_place["ari"]:
+        assert by_place["ari"][name]["features+position"] == pytest.approx(1.0), name
+    # shuffled ground truth: the same clusters agree with it only by chance
+    shuffled = truth[torch.randperm(240, generator=torch.Generator().manual_seed(0))]
+    chance = ls.cluster_study(splats, shuffled, codecs, seed=0)
+    assert abs(chance["ari"]["theta"]["features"]) < 0.05
 
 
 # ------------------------------------------------------------------------------------------ robustness
@@ -259,18 +222,35 @@ def test_robustness_small_scene(codecs):
     cams = sf.orbit_cameras(s, 1, 32, 24)
     res = ls.robustness(codecs, s, cams, [0.0, 0.5], seed=0)
     assert res["sigmas"] == [0.0, 0.5] and res["views"] == 1
-    for name in codecs:
-        assert len(res[name]) == 2 and all(math.isfinite(p) for p in res[name])
+    for name, codec in codecs.items():
+        # sigma 0 is the plain reconstruction, measured independently here
+        recon = codec.reconstruct(s)
+        plain = float(psnr(sf.render(recon, cams[0]).rgb.clamp(0, 1), sf.render(s, cams[0]).rgb.clamp(0, 1)))
+        assert res[name][0] == pytest.approx(plain, abs=1e-4), name
+        assert res[name][1] != res[name][0], name  # the noise reached the decoder
         assert len(res["seconds"][name]["decode"]) == 2
 
 
-def test_line_plot_draws_series():
-    img = ls.line_plot([0, 0.1, 0.3], {"a": [30.0, 29.0, 25.0], "b": [28.0, 20.0, float("nan")]}, "t", "x", "y",
-                       size=(300, 200))
-    assert img.shape == (200, 300, 3) and img.dtype == np.uint8
-    for colour in ls.PALETTE[:2]:
-        target = np.array([int(255 * c) for c in colour])
-        assert (np.abs(img.astype(int) - target).sum(-1) == 0).sum() > 20  # the line is there
+class _IgnoresLatents:
+    """A codec whose decoder returns the encoded scene whatever z is: no noise can lower its PSNR."""
+
+    latent_dim, sh_degree, model_id = 3, 0, "ignores-latents"
+
+    def __init__(self, splats: Splats) -> None:
+        self.splats = splats
+
+    def encode(self, splats: Splats, progress=None) -> vae.Latents:
+        return vae.Latents(splats.means, torch.zeros(len(splats)), torch.randn(len(splats), 3), 0, self.model_id)
+
+    def decode(self, latents: vae.Latents, progress=None) -> Splats:
+        return self.splats
+
+
+def test_robustness_of_a_decoder_that_ignores_latents_is_flat_at_the_cap():
+    s = gaussians(30, seed=6)
+    cams = sf.orbit_cameras(s, 2, 32, 24)
+    res = ls.robustness({"flat": _IgnoresLatents(s)}, s, cams, [0.0, 0.3, 1.0])
+    assert res["flat"] == [ls.PSNR_CAP_DB] * 3
 
 
 # ------------------------------------------------------------------------------------------ generation

@@ -168,7 +168,7 @@ def test_make_loss():
 
 
 def test_chamfer_direction_matching_keeps_the_faces_of_a_flat_splat_apart():
-    from splatfield.splats import quat_to_rotmat
+    from splatfield.geometry import quat_to_rotmat
     from splatfield.vae.losses import whitening
 
     u = torch.nn.functional.normalize(torch.randn(1, 300, 3, generator=torch.Generator().manual_seed(1)), dim=-1)

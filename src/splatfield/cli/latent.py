@@ -78,7 +78,8 @@ def robustness_cmd(
     Example: [bold]splatfield vae robustness biker.compressed.ply --views 4 --width 320 --height 240 --out rob/[/bold]
     """
     from ..imageio import save_image
-    from ..vae.latent_space import line_plot, robustness
+    from ..plots import line_plot
+    from ..vae.latent_space import robustness
 
     values = _parse_sigmas(sigmas)
     splats = _load(scene, spz_frame)
@@ -203,10 +204,11 @@ def cluster_cmd(
 
     Example: [bold]splatfield vae cluster fruit_drops_sh3.ply tile_lod2_sh3.ply --out clusters/ --json[/bold]
     """
-    from ..vae.latent_space import cluster_study, composite
+    from ..edit import side_by_side
+    from ..vae.latent_space import cluster_study
 
     sa, sb = _load(a, spz_frame), _load(b, spz_frame)
-    splats, truth = composite(sa, sb, normalise=normalise)
+    splats, truth = side_by_side([sa, sb], normalise=normalise)
     codecs = _codecs(sfvae, param, splats.sh_degree)
     with _progress() as progress:
         task = progress.add_task("clustering", total=None)
@@ -226,11 +228,11 @@ def cluster_cmd(
 
 def _write_cluster_outputs(out: Path, splats, truth, labels: dict, width: int, height: int) -> None:
     from .. import save
+    from ..edit import colour_by_label
     from ..imageio import contact_sheet, save_image
     from ..io import ply
     from ..orbit import orbit_cameras
     from ..render import render
-    from ..vae.latent_space import false_colour
 
     out.mkdir(parents=True, exist_ok=True)
     save(splats, out / "composite.ply")
@@ -240,7 +242,7 @@ def _write_cluster_outputs(out: Path, splats, truth, labels: dict, width: int, h
         if name != "truth":
             ply.write(splats, out / f"clusters_{name}.ply", extra={"cluster": lab["features"]})
         for key, value in lab.items():
-            panels.append(render(false_colour(splats, value), cam).rgb.clamp(0, 1))
+            panels.append(render(colour_by_label(splats, value), cam).rgb.clamp(0, 1))
             names.append(name if key == "features" else f"{name} +position")
     save_image(contact_sheet(panels, names, columns=len(panels), max_tile_width=width), out / "clusters.png")
 

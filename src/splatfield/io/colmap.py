@@ -23,10 +23,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from .._atomic import atomic_write
 from ..camera import Camera
 from ..errors import CameraFormatError
+from ..geometry import quat_to_rotmat, rotmat_to_quat
 
 
 @dataclass(frozen=True)
@@ -271,33 +273,6 @@ def _add_camera(cams: dict[int, _Intrinsics], path: Path, cam_id: int, model: _M
 
 
 # ---------------------------------------------------------------------- public API
-def qvec_to_rotation(q: np.ndarray) -> np.ndarray:
-    """(3, 3) rotation of the quaternion q = (w, x, y, z), normalised first."""
-    w, x, y, z = np.asarray(q, dtype=np.float64) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
-
-
-def rotation_to_qvec(rot: np.ndarray) -> np.ndarray:
-    """(4,) unit quaternion (w, x, y, z) with w >= 0 of a (3, 3) rotation matrix."""
-    rot = np.asarray(rot, dtype=np.float64)
-    # the eigenvector of the largest eigenvalue of this symmetric matrix is the quaternion (robust everywhere)
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot
-    k = np.array([
-        [r00 - r11 - r22, r10 + r01, r20 + r02, r21 - r12],
-        [r10 + r01, r11 - r00 - r22, r21 + r12, r02 - r20],
-        [r20 + r02, r21 + r12, r22 - r00 - r11, r10 - r01],
-        [r21 - r12, r02 - r20, r10 - r01, r00 + r11 + r22],
-    ]) / 3.0
-    _, vecs = np.linalg.eigh(k)
-    x, y, z, w = vecs[:, -1]
-    q = np.array([w, x, y, z])
-    return -q if w < 0 else q
-
-
 def read_colmap_cameras(path: str | os.PathLike) -> list[Camera]:
     """The registered images of a COLMAP sparse model as cameras, sorted by image name.
 
@@ -329,7 +304,7 @@ def read_colmap_cameras(path: str | os.PathLike) -> list[Camera]:
         if cam.ignored_distortion():
             distorted.add(cam.model.name)
         w2c = np.eye(4)
-        w2c[:3, :3] = qvec_to_rotation(im.qvec)
+        w2c[:3, :3] = quat_to_rotmat(torch.from_numpy(np.asarray(im.qvec, dtype=np.float64))).numpy()
         w2c[:3, 3] = im.tvec
         fx, fy, cx, cy = cam.pinhole()
         try:
@@ -372,7 +347,7 @@ def write_colmap_cameras(cameras: Sequence[Camera], folder: str | os.PathLike) -
         f.write("#   POINTS2D[] as (X, Y, POINT3D_ID)\n")
         f.write(f"# Number of images: {len(cameras)}, mean observations per image: 0\n")
         for i, c in enumerate(cameras, start=1):
-            q = rotation_to_qvec(c.rotation)
+            q = rotmat_to_quat(torch.from_numpy(np.asarray(c.rotation, dtype=np.float64))).numpy()
             t = c.translation
             # repr() of a float round-trips exactly
             f.write(f"{i} {' '.join(repr(float(v)) for v in (*q, *t))} {i} {c.name}\n\n")

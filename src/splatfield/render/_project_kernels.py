@@ -13,8 +13,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from ..geometry import quat_to_rotmat_into
 from ..sh import C1, C2, C3, SH_CONSTANTS_F64, sh_basis_into
-from ..splats import quat_to_rotmat_into
 
 TILE = 16
 NEAR = 0.2

@@ -28,15 +28,17 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
 
 import numpy as np
 import torch
 from torch import Tensor
 
 from ..camera import Camera
+from ..edit import scale, translate
 from ..errors import SplatfieldError
-from ..splats import Splats, quat_to_rotmat, rotmat_to_quat
+from ..geometry import quat_to_rotmat, rotmat_to_quat, slerp
+from ..segment import adjusted_rand_index, cluster_features, kmeans
+from ..splats import Splats
 from .codec import Latents, VAECodec
 
 # (stage, done, total): progress of a long study, e.g. ("decode sfvae sigma=0.1", 40000, 152746)
@@ -46,11 +48,6 @@ DEFAULT_SIGMAS = (0.0, 0.05, 0.1, 0.2, 0.3, 0.5)
 THETA_METHODS = ("theta", "theta_linear")
 LOGIT_CLAMP = 20.0  # opacity logits of +-inf (opacity exactly 1 / 0) are clamped here where arithmetic needs finite
 PSNR_CAP_DB = 100.0  # as splatfield.compare: identical renders would give +inf
-# Distinct, saturated colours for cluster labels (label i gets colour i mod len).
-PALETTE = (
-    (0.90, 0.10, 0.10), (0.10, 0.55, 0.95), (0.15, 0.80, 0.25), (0.95, 0.75, 0.10), (0.65, 0.25, 0.85),
-    (0.10, 0.85, 0.85), (0.95, 0.45, 0.70), (0.55, 0.35, 0.15), (0.60, 0.60, 0.60), (0.05, 0.30, 0.25),
-)
 
 
 class LatentSpaceError(SplatfieldError, ValueError):
@@ -137,92 +134,6 @@ def robustness(
     return out
 
 
-# ============================================================================================ line plot
-def _nice_ticks(lo: float, hi: float, target: int = 6) -> list[float]:
-    """Round tick values (1, 2, 5 x 10^k steps) covering [lo, hi]."""
-    if not math.isfinite(lo) or not math.isfinite(hi):
-        return [0.0, 1.0]
-    if hi - lo < 1e-12:
-        lo, hi = lo - 0.5, hi + 0.5
-    raw = (hi - lo) / target
-    mag = 10 ** math.floor(math.log10(raw))
-    step = next(m * mag for m in (1, 2, 5, 10) if m * mag >= raw)
-    first = math.floor(lo / step) * step
-    ticks = []
-    v = first
-    while v <= hi + 1e-9 * step:
-        ticks.append(round(v, 10))
-        v += step
-    if ticks[-1] < hi:
-        ticks.append(round(v, 10))
-    return ticks
-
-
-def line_plot(
-    x: Sequence[float],
-    series: Mapping[str, Sequence[float]],
-    title: str = "",
-    xlabel: str = "",
-    ylabel: str = "",
-    size: tuple[int, int] = (640, 420),
-) -> np.ndarray:
-    """A line plot with markers, axes, ticks, grid and legend, drawn with PIL.
-
-    Args:
-        x: (T,) x values shared by every series.
-        series: name -> (T,) y values (non-finite values are skipped).
-        size: (width, height) in pixels.
-
-    Returns:
-        (H, W, 3) uint8 image.
-    """
-    from PIL import Image, ImageDraw
-
-    w, h = size
-    img = Image.new("RGB", (w, h), (255, 255, 255))
-    draw = ImageDraw.Draw(img)
-    left, right, top, bottom = 64, 16, 30, 46
-    ys = [float(v) for vals in series.values() for v in vals if math.isfinite(float(v))]
-    yticks = _nice_ticks(min(ys, default=0.0), max(ys, default=1.0))
-    xticks = _nice_ticks(min(x), max(x))
-    x0, x1, y0, y1 = xticks[0], xticks[-1], yticks[0], yticks[-1]
-
-    def px(xv: float, yv: float) -> tuple[float, float]:
-        return (left + (xv - x0) / (x1 - x0) * (w - left - right),
-                h - bottom - (yv - y0) / (y1 - y0) * (h - top - bottom))
-
-    for t in yticks:
-        _, yy = px(x0, t)
-        draw.line([(left, yy), (w - right, yy)], fill=(228, 228, 228))
-        label = f"{t:g}"
-        draw.text((left - 6 - 6 * len(label), yy - 6), label, fill=(40, 40, 40))
-    for t in xticks:
-        xx, _ = px(t, y0)
-        draw.line([(xx, top), (xx, h - bottom)], fill=(228, 228, 228))
-        label = f"{t:g}"
-        draw.text((xx - 3 * len(label), h - bottom + 6), label, fill=(40, 40, 40))
-    draw.rectangle([left, top, w - right, h - bottom], outline=(40, 40, 40))
-    draw.text((left, 8), title, fill=(0, 0, 0))
-    draw.text(((w + left - right) / 2 - 3 * len(xlabel), h - 20), xlabel, fill=(0, 0, 0))
-    # vertical y label: draw horizontally on its own image, then rotate
-    if ylabel:
-        tag = Image.new("RGB", (6 * len(ylabel) + 4, 12), (255, 255, 255))
-        ImageDraw.Draw(tag).text((2, 0), ylabel, fill=(0, 0, 0))
-        tag = tag.rotate(90, expand=True)
-        img.paste(tag, (4, int((h - bottom + top) / 2 - tag.size[1] / 2)))
-    for i, (name, vals) in enumerate(series.items()):
-        colour = tuple(int(255 * c) for c in PALETTE[i % len(PALETTE)])
-        pts = [px(float(a), float(b)) for a, b in zip(x, vals, strict=True) if math.isfinite(float(b))]
-        if len(pts) > 1:
-            draw.line(pts, fill=colour, width=2)
-        for xx, yy in pts:
-            draw.ellipse([xx - 3, yy - 3, xx + 3, yy + 3], fill=colour)
-        ly = top + 8 + 16 * i
-        draw.line([(w - right - 120, ly + 6), (w - right - 100, ly + 6)], fill=colour, width=2)
-        draw.text((w - right - 94, ly), name, fill=(0, 0, 0))
-    return np.asarray(img)
-
-
 # ============================================================================================ interpolation
 def _check_pair(a: Splats, b: Splats) -> None:
     if not isinstance(a, Splats) or not isinstance(b, Splats):
@@ -237,29 +148,6 @@ def _lerp(a: Tensor, b: Tensor, t: float) -> Tensor:
     return a * (1 - t) + b * t
 
 
-def slerp(q0: Tensor, q1: Tensor, t: float) -> Tensor:
-    """Spherical linear interpolation of unit quaternions along the shorter arc (q1 -> -q1 if needed).
-
-    Args:
-        q0, q1: (N, 4) quaternions (normalised first); t in [0, 1].
-
-    Returns:
-        (N, 4) unit quaternions; constant angular velocity in t.
-    """
-    q0 = torch.nn.functional.normalize(q0, dim=-1)
-    q1 = torch.nn.functional.normalize(q1, dim=-1)
-    dot = (q0 * q1).sum(-1, keepdim=True)
-    q1 = torch.where(dot < 0, -q1, q1)
-    dot = dot.abs().clamp(max=1.0)
-    angle = torch.acos(dot)
-    sin = torch.sin(angle)
-    near = sin < 1e-6  # (almost) the same rotation: the normalised lerp is exact to first order
-    safe = torch.where(near, torch.ones_like(sin), sin)
-    slerped = (torch.sin((1 - t) * angle) * q0 + torch.sin(t * angle) * q1) / safe
-    nlerped = torch.nn.functional.normalize(_lerp(q0, q1, t), dim=-1)
-    return torch.where(near, nlerped, slerped)
-
-
 def _theta_frame(a: Splats, b: Splats, t: float, method: str) -> Splats:
     if method == "theta":
         quats = slerp(a.quats, b.quats, t)
@@ -268,9 +156,10 @@ def _theta_frame(a: Splats, b: Splats, t: float, method: str) -> Splats:
         # exactly opposite quaternions meet at 0 half-way; keep the splats valid there (a measure-zero case)
         quats = torch.where(quats.norm(dim=-1, keepdim=True) < 1e-12, a.quats, quats)
     return Splats(
-        _lerp(a.means, b.means, t), quats, _lerp(a.log_scales, b.log_scales, t),
-        _lerp(a.opacity_logits.clamp(-LOGIT_CLAMP, LOGIT_CLAMP), b.opacity_logits.clamp(-LOGIT_CLAMP, LOGIT_CLAMP), t),
-        _lerp(a.sh, b.sh, t),
+        means=_lerp(a.means, b.means, t), quats=quats, log_scales=_lerp(a.log_scales, b.log_scales, t),
+        opacity_logits=_lerp(a.opacity_logits.clamp(-LOGIT_CLAMP, LOGIT_CLAMP),
+                             b.opacity_logits.clamp(-LOGIT_CLAMP, LOGIT_CLAMP), t),
+        sh=_lerp(a.sh, b.sh, t),
     )
 
 
@@ -403,8 +292,10 @@ def random_pairs(splats: Splats, n: int, seed: int = 0, centred: bool = True) ->
     j = (i + torch.randint(1, len(splats), (n,), generator=g)) % len(splats)  # j != i
     a, b = splats[i], splats[j]
     if centred:
-        a = Splats(torch.zeros_like(a.means), a.quats, a.log_scales, a.opacity_logits, a.sh)
-        b = Splats(torch.zeros_like(b.means), b.quats, b.log_scales, b.opacity_logits, b.sh)
+        a = Splats(means=torch.zeros_like(a.means), quats=a.quats, log_scales=a.log_scales,
+                   opacity_logits=a.opacity_logits, sh=a.sh)
+        b = Splats(means=torch.zeros_like(b.means), quats=b.quats, log_scales=b.log_scales,
+                   opacity_logits=b.opacity_logits, sh=b.sh)
     return a, b
 
 
@@ -469,8 +360,7 @@ def unit_frame(frames: Sequence[Splats]) -> list[Splats]:
     lo, hi = _extent(frames)
     centre = ((lo + hi) / 2).float()
     factor = 2.0 / max(float((hi - lo).amax()), 1e-30)
-    return [Splats((f.means - centre.to(f.dtype)) * factor, f.quats, f.log_scales + math.log(factor), f.opacity_logits,
-                   f.sh) for f in frames]
+    return [scale(translate(f, -centre.to(f.dtype)), factor) for f in frames]
 
 
 def morph_strip(
@@ -505,13 +395,6 @@ def morph_strip(
 
 
 # ============================================================================================ clustering
-def standardise(x: Tensor) -> Tensor:
-    """(N, F) -> per-column zero mean, unit variance (constant columns are only centred)."""
-    x = x.double()
-    std = x.std(0, unbiased=False)
-    return (x - x.mean(0)) / torch.where(std > 1e-12, std, torch.ones_like(std))
-
-
 def theta_features(splats: Splats, hemisphere: bool = True) -> Tensor:
     """(N, 8 + 3K) raw parameters without position: quaternion (normalised), log-scales, opacity logit
     (clamped to +-20), SH flattened. ``hemisphere`` flips quaternions to w >= 0 (q and -q are one rotation;
@@ -522,162 +405,6 @@ def theta_features(splats: Splats, hemisphere: bool = True) -> Tensor:
     return torch.cat([q, splats.log_scales.double(),
                       splats.opacity_logits.double().clamp(-LOGIT_CLAMP, LOGIT_CLAMP)[:, None],
                       splats.sh.double().reshape(len(splats), -1)], -1)
-
-
-def cluster_features(features: Tensor, positions: Tensor | None = None, position_weight: float = 1.0) -> Tensor:
-    """Standardised features, optionally with positions appended.
-
-    Positions are centred and divided by one overall scale (keeping the scene's shape), then weighted so
-    that at ``position_weight`` 1 the position block has the same total variance as the feature block
-    (each standardised feature has variance 1).
-
-    Args:
-        features: (N, F); positions: (N, 3) or None.
-
-    Returns:
-        (N, F) or (N, F + 3) float64.
-    """
-    f = standardise(features)
-    if positions is None or position_weight == 0:
-        return f
-    p = positions.double() - positions.double().mean(0)
-    p = p / p.pow(2).sum(1).mean().sqrt().clamp_min(1e-12)  # total variance 1
-    return torch.cat([f, p * position_weight * math.sqrt(f.shape[1])], -1)
-
-
-@dataclass
-class KMeansResult:
-    """labels (N,) int64 in [0, k); centroids (k, F); inertia: sum of squared distances to the centroids."""
-
-    labels: Tensor
-    centroids: Tensor
-    inertia: float
-
-
-def _sq_dists(x: Tensor, c: Tensor, chunk: int) -> tuple[Tensor, Tensor]:
-    """Nearest centroid and its squared distance per row, in chunks (bounded (chunk, k) memory)."""
-    cn = (c * c).sum(1)
-    best_d, best_i = [], []
-    for s in range(0, len(x), chunk):
-        xs = x[s:s + chunk]
-        d = ((xs * xs).sum(1, keepdim=True) - 2 * xs @ c.T + cn[None, :]).clamp_min(0)
-        v, i = d.min(1)
-        best_d.append(v)
-        best_i.append(i)
-    return torch.cat(best_d), torch.cat(best_i)
-
-
-def _kmeans_pp(x: Tensor, k: int, g: torch.Generator, chunk: int) -> Tensor:
-    centroids = [x[torch.randint(len(x), (1,), generator=g)]]
-    d, _ = _sq_dists(x, centroids[0], chunk)
-    for _ in range(1, k):
-        probs = d if d.sum() > 0 else torch.ones_like(d)  # all points on the centroids: any point will do
-        centroids.append(x[torch.multinomial(probs, 1, generator=g)])
-        d = torch.minimum(d, _sq_dists(x, centroids[-1], chunk)[0])
-    return torch.cat(centroids)
-
-
-def kmeans(x: Tensor, k: int, seed: int = 0, iters: int = 100, n_init: int = 3, tol: float = 1e-7,
-           chunk: int = 32768) -> KMeansResult:
-    """Lloyd's k-means with k-means++ initialisation, best of ``n_init`` starts by inertia.
-
-    Args:
-        x: (N, F) points (float32 or float64; computed in x's dtype).
-        k: clusters, 1 <= k <= N.
-        seed: all randomness comes from it (same seed, same labels).
-        iters: Lloyd iterations per start (stops early when the inertia improves by less than ``tol``
-            relative).
-
-    Empty clusters are re-seeded at the point farthest from its centroid.
-    """
-    if x.ndim != 2 or len(x) == 0:
-        raise LatentSpaceError(f"kmeans needs a non-empty (N, F) tensor, got shape {tuple(x.shape)}")
-    if not 1 <= k <= len(x):
-        raise LatentSpaceError(f"kmeans needs 1 <= k <= N = {len(x)}, got k = {k}")
-    g = torch.Generator().manual_seed(seed)
-    best: KMeansResult | None = None
-    for _ in range(n_init):
-        c = _kmeans_pp(x, k, g, chunk)
-        prev = math.inf
-        for _ in range(iters):
-            d, labels = _sq_dists(x, c, chunk)
-            counts = torch.bincount(labels, minlength=k)
-            sums = torch.zeros_like(c).index_add_(0, labels, x)
-            c = sums / counts.clamp_min(1)[:, None].to(x.dtype)
-            for empty in (counts == 0).nonzero().flatten().tolist():
-                far = int(d.argmax())
-                c[empty] = x[far]
-                d[far] = 0
-            inertia = float(d.sum())
-            if prev - inertia <= tol * max(prev, 1e-30):
-                break
-            prev = inertia
-        d, labels = _sq_dists(x, c, chunk)
-        result = KMeansResult(labels, c, float(d.sum()))
-        if best is None or result.inertia < best.inertia:
-            best = result
-    assert best is not None
-    return best
-
-
-def adjusted_rand_index(a: Sequence[int] | Tensor | np.ndarray, b: Sequence[int] | Tensor | np.ndarray) -> float:
-    """Adjusted Rand index of two labelings of the same N items (1: identical partitions, ~0: independent).
-
-    ARI = (sum_ij C(n_ij, 2) - E) / ((sum_i C(a_i, 2) + sum_j C(b_j, 2)) / 2 - E), E = sum_i C(a_i, 2)
-    sum_j C(b_j, 2) / C(N, 2), with n_ij the contingency table and a_i, b_j its row and column sums.
-    Two trivial partitions (both one cluster, or both all singletons) give 1.
-    """
-    a = np.asarray(a.cpu() if isinstance(a, Tensor) else a).ravel()
-    b = np.asarray(b.cpu() if isinstance(b, Tensor) else b).ravel()
-    if a.shape != b.shape:
-        raise LatentSpaceError(f"labelings have different lengths: {a.size} and {b.size}")
-    n = a.size
-    if n < 2:
-        return 1.0
-    _, ai = np.unique(a, return_inverse=True)
-    _, bi = np.unique(b, return_inverse=True)
-    table = np.zeros((ai.max() + 1, bi.max() + 1), dtype=np.float64)
-    np.add.at(table, (ai, bi), 1.0)
-
-    def comb2(v: np.ndarray) -> float:
-        return float((v * (v - 1) / 2).sum())
-
-    index = comb2(table)
-    sa, sb = comb2(table.sum(1)), comb2(table.sum(0))
-    expected = sa * sb / (n * (n - 1) / 2)
-    maximum = (sa + sb) / 2
-    if maximum == expected:
-        return 1.0
-    return (index - expected) / (maximum - expected)
-
-
-def composite(a: Splats, b: Splats, normalise: bool = True, gap: float = 0.25) -> tuple[Splats, Tensor]:
-    """Two scenes side by side, with ground-truth labels 0 (from ``a``) and 1 (from ``b``).
-
-    ``normalise`` scales each scene (means and scales together: the same scene, smaller or larger) so its
-    robust extent (2-98% centre quantiles, largest axis) is 1, so absolute splat size is not a trivial cue
-    for raw theta. Both are centred, then ``b`` is shifted along x by 1 + ``gap`` extents so they do not
-    overlap.
-
-    Returns:
-        splats (Na + Nb) and labels (Na + Nb,) int64.
-    """
-    from ..orbit import robust_bounds
-
-    parts = []
-    for s in (a, b):
-        lo, hi = robust_bounds(s.means)
-        scale = 1.0 / max(float(np.max(hi - lo)), 1e-12) if normalise else 1.0
-        centre = torch.as_tensor((lo + hi) / 2, dtype=s.dtype)
-        parts.append(Splats((s.means - centre) * scale, s.quats, s.log_scales + math.log(scale), s.opacity_logits,
-                            s.sh))
-    extent = 1.0
-    if not normalise:
-        extent = max(float(np.max(hi - lo)) for lo, hi in (robust_bounds(p.means) for p in parts))
-    shifted = Splats(parts[1].means + torch.tensor([(1.0 + gap) * extent, 0.0, 0.0], dtype=a.dtype),
-                     parts[1].quats, parts[1].log_scales, parts[1].opacity_logits, parts[1].sh)
-    labels = torch.cat([torch.zeros(len(a), dtype=torch.int64), torch.ones(len(b), dtype=torch.int64)])
-    return Splats.concat([parts[0], shifted]), labels
 
 
 def cluster_study(
@@ -711,14 +438,6 @@ def cluster_study(
     return out
 
 
-def false_colour(splats: Splats, labels: Tensor, palette: Sequence[Sequence[float]] = PALETTE) -> Splats:
-    """The splats with their colour replaced by their label's palette colour (SH degree 0)."""
-    from ..sh import rgb_to_sh
-
-    colours = torch.tensor(palette, dtype=splats.dtype)[torch.as_tensor(labels) % len(palette)]
-    return Splats(splats.means, splats.quats, splats.log_scales, splats.opacity_logits, rgb_to_sh(colours)[:, None, :])
-
-
 # ============================================================================================ uniqueness
 def reparameterisations(splats: Splats) -> dict[str, Splats]:
     """Other parameter vectors of the same Gaussians: same mean, covariance, opacity and (world-frame) SH.
@@ -736,14 +455,16 @@ def reparameterisations(splats: Splats) -> dict[str, Splats]:
 
     def make(r: Tensor, log_scales: Tensor, negate: bool = False) -> Splats:
         q = rotmat_to_quat(r).to(splats.dtype)
-        return Splats(splats.means, -q if negate else q, log_scales, splats.opacity_logits, splats.sh)
+        return Splats(means=splats.means, quats=-q if negate else q, log_scales=log_scales,
+                      opacity_logits=splats.opacity_logits, sh=splats.sh)
 
     cyc = [1, 2, 0]
     cycled = rot[..., cyc]
     swapped = torch.stack([rot[..., 1], rot[..., 0], -rot[..., 2]], -1)
     flip = torch.tensor([-1.0, -1.0, 1.0], dtype=rot.dtype)
     return {
-        "negate_quat": Splats(splats.means, -splats.unit_quats, ls, splats.opacity_logits, splats.sh),
+        "negate_quat": Splats(means=splats.means, quats=-splats.unit_quats, log_scales=ls,
+                              opacity_logits=splats.opacity_logits, sh=splats.sh),
         "cycle_axes": make(cycled, ls[:, cyc]),
         "swap_axes": make(swapped, ls[:, [1, 0, 2]]),
         "flip_axes": make(rot * flip, ls),
@@ -835,8 +556,8 @@ def generate(
         raise LatentSpaceError(f"centers must have shape ({n}, 3), got {tuple(centers.shape)}")
     z = torch.randn(n, codec.latent_dim, generator=torch.Generator().manual_seed(seed))
     out = codec.decode(Latents(centers, ls, z, codec.sh_degree, codec.model_id))
-    out = Splats(out.means, out.unit_quats, out.log_scales, out.opacity_logits.clamp(-LOGIT_CLAMP, LOGIT_CLAMP),
-                 out.sh)
+    out = Splats(means=out.means, quats=out.unit_quats, log_scales=out.log_scales,
+                 opacity_logits=out.opacity_logits.clamp(-LOGIT_CLAMP, LOGIT_CLAMP), sh=out.sh)
     bad = [f for f, t in out.tensors().items() if not torch.isfinite(t).all()]
     if bad:
         raise LatentSpaceError(f"the decoder produced non-finite {', '.join(bad)}")
@@ -844,9 +565,7 @@ def generate(
 
 
 __all__ = [
-    "DEFAULT_SIGMAS", "FRAMES", "KMeansResult", "LatentSpaceError", "PALETTE", "adjusted_rand_index",
-    "cluster_features", "cluster_study", "composite", "exact_w2", "false_colour", "framing_camera", "generate",
-    "grid_centers", "interpolate", "interpolation_study", "kmeans", "latent_spread", "line_plot", "morph_strip",
-    "perturb", "random_pairs", "reparameterisations", "robustness", "slerp", "smoothness",
-    "standardise", "step_distances", "theta_features", "uniqueness", "unit_frame",
+    "DEFAULT_SIGMAS", "FRAMES", "LatentSpaceError", "cluster_study", "exact_w2", "framing_camera", "generate",
+    "grid_centers", "interpolate", "interpolation_study", "latent_spread", "morph_strip", "perturb", "random_pairs",
+    "reparameterisations", "robustness", "smoothness", "step_distances", "theta_features", "uniqueness", "unit_frame",
 ]

@@ -17,8 +17,9 @@ import torch
 from torch import Tensor, nn
 
 from ..field import sphere_template
+from ..geometry import orthogonal_polar_factor, quat_to_rotmat, rotmat_to_quat
 from ..sh import num_sh_coeffs
-from ..splats import Splats, quat_to_rotmat, rotmat_to_quat
+from ..splats import Splats
 
 _ACTIVATIONS = {"relu": nn.ReLU, "silu": nn.SiLU, "gelu": nn.GELU}
 # Clamp of the log-variance head: keeps exp(logvar) sane early on. The floor caps how precisely a latent can
@@ -82,16 +83,6 @@ class _AffineHead(nn.Module):
     def forward(self, z: Tensor) -> Tensor:
         """z (B, D) -> A (B, 3, 3)."""
         return self.body(z).reshape(-1, 3, 3)
-
-
-def _orthogonal_factor(a: Tensor) -> Tensor:
-    """The orthogonal factor Q of the polar decomposition A = Q H (H symmetric PSD), (B, 3, 3).
-
-    For A = R S P (rotation, positive scales, signed permutation) Q = R P, so ``Q t`` is the world-frame
-    direction of the template point that ``A t`` is: the direction the field's colour was sampled at.
-    """
-    u, _, vh = torch.linalg.svd(a)
-    return u @ vh
 
 
 def _squeeze_conv_weights(state_dict: dict, prefix: str, *args: object) -> None:
@@ -205,7 +196,10 @@ class SFVAE(nn.Module):
             a = a.float() if a.dtype in (torch.bfloat16, torch.float16) else a
             with torch.autocast(z.device.type, enabled=False):
                 points = self.template @ a.transpose(1, 2)
-                directions = self.template @ _orthogonal_factor(a.detach() if self.detach_points else a).transpose(1, 2)
+                # Q t with Q the orthogonal polar factor of A (= R P for A = R S P): the world-frame direction of
+                # the template point that A t is, i.e. the direction the field's colour was sampled at
+                q = orthogonal_polar_factor(a.detach() if self.detach_points else a)
+                directions = self.template @ q.transpose(1, 2)
             feats = self.g_f(directions, z)
         else:
             points = self.g_c(self.template, z)

@@ -1,0 +1,54 @@
+"""Tests of splatfield.edit.transform: each statement of its ``Convention:`` block, checked on renders."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+import splatfield as sf
+from splatfield.camera import Camera
+from splatfield.edit import scale, translate
+from splatfield.metrics import psnr
+from splatfield.vae.data import random_training_splats
+
+
+def _scene() -> sf.Splats:
+    s = random_training_splats(40, 2, torch.Generator().manual_seed(1))
+    return sf.Splats(
+        means=torch.randn(40, 3, generator=torch.Generator().manual_seed(2)) * 0.5, quats=s.quats,
+        log_scales=s.log_scales - 2, opacity_logits=s.opacity_logits, sh=s.sh)
+
+
+def test_translate_moves_means_only():
+    s = _scene()
+    t = translate(s, (1.0, -2.0, 0.5))
+    torch.testing.assert_close(t.means, s.means + torch.tensor([1.0, -2.0, 0.5]))
+    for f in ("quats", "log_scales", "opacity_logits", "sh"):
+        assert torch.equal(getattr(t, f), getattr(s, f))
+    with pytest.raises(ValueError, match="3-vector"):
+        translate(s, (1.0, 2.0))
+
+
+def test_scale_about_a_pivot_multiplies_every_distance_and_size():
+    s = _scene()
+    pivot = torch.tensor([0.3, 0.1, -0.2])
+    out = scale(s, 2.5, pivot)
+    torch.testing.assert_close(out.means - pivot, (s.means - pivot) * 2.5)
+    torch.testing.assert_close(out.scales, s.scales * 2.5)
+    torch.testing.assert_close(out.covariances, s.covariances * 2.5**2, rtol=1e-5, atol=1e-8)
+    assert torch.equal(out.sh, s.sh) and torch.equal(out.quats, s.quats)
+    for bad in (0.0, -1.0, math.inf):
+        with pytest.raises(ValueError, match="factor"):
+            scale(s, bad)
+
+
+def test_a_scaled_scene_seen_from_a_scaled_camera_looks_the_same():
+    # view directions from a camera scaled about the same pivot are unchanged, so even SH colour agrees
+    s = _scene()
+    cam = Camera.look_at((0.4, -0.3, -4.0), (0.0, 0.0, 0.0), width=64, height=48)
+    far = Camera.look_at((0.4 * 3, -0.3 * 3, -4.0 * 3), (0.0, 0.0, 0.0), width=64, height=48)
+    a = sf.render(s, cam).rgb
+    b = sf.render(scale(s, 3.0), far).rgb
+    assert float(psnr(b, a)) > 60
