@@ -77,8 +77,7 @@ def robustness_cmd(
 
     Example: [bold]splatfield vae robustness biker.compressed.ply --views 4 --width 320 --height 240 --out rob/[/bold]
     """
-    from ..imageio import save_image
-    from ..plots import line_plot
+    from ..vae.latent_outputs import write_robustness
     from ..vae.latent_space import robustness
 
     values = _parse_sigmas(sigmas)
@@ -90,10 +89,7 @@ def robustness_cmd(
     result["scene"] = str(scene)
     result["models"] = {name: codec.model_id for name, codec in codecs.items()}
     if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        save_image(line_plot(values, {n: result[n] for n in codecs}, f"latent noise robustness: {scene.name}",
-                             "sigma (x per-dimension spread)", "PSNR (dB)"), out / "robustness.png")
-        (out / "robustness.json").write_text(json.dumps(result, indent=1))
+        write_robustness(result, list(codecs), out, f"latent noise robustness: {scene.name}")
     if as_json:
         _print_json(result)
         return
@@ -130,7 +126,7 @@ def interpolate_cmd(
     """
     import torch
 
-    from ..imageio import save_image
+    from ..vae.latent_outputs import scene_morph_strip, write_interpolation
     from ..vae.latent_space import LatentSpaceError, interpolation_study, morph_strip
 
     sa, sb = _load(a, spz_frame), _load(b, spz_frame)
@@ -157,23 +153,10 @@ def interpolate_cmd(
         study = interpolation_study(ma, mb, codecs, steps, lam=lam)
         progress.update(task, completed=1, total=1)
     frames = study.pop("frames")
-    out.mkdir(parents=True, exist_ok=True)
-    if single:
-        strip = morph_strip(frames, index=0, tile=tile)
-    else:
-        from ..orbit import orbit_cameras
-        from ..splats import Splats
-        from ..vae.latent_space import interpolate
-
-        # the strip shows the whole scenes morphing (every splat), framed on A and B together
-        cam = orbit_cameras(Splats.concat([sa, sb]), 1, tile, tile)[0]
-        full = {name: interpolate(sa, sb, steps, "latent", codec) for name, codec in codecs.items()}
-        full.update({m: interpolate(sa, sb, steps, m) for m in ("theta", "theta_linear")})
-        strip = morph_strip(full, camera=cam, index=None)
-    save_image(strip, out / "strip.png")
+    strip = morph_strip(frames, index=0, tile=tile) if single else scene_morph_strip(sa, sb, codecs, steps, tile)
     study.update({"a": str(a), "b": str(b), "index_a": index_a, "index_b": index_b,
                   "models": {name: codec.model_id for name, codec in codecs.items()}})
-    (out / "interpolate.json").write_text(json.dumps(study, indent=1))
+    write_interpolation(study, strip, out)
     if as_json:
         _print_json(study)
         return
@@ -205,6 +188,7 @@ def cluster_cmd(
     Example: [bold]splatfield vae cluster fruit_drops_sh3.ply tile_lod2_sh3.ply --out clusters/ --json[/bold]
     """
     from ..edit import side_by_side
+    from ..vae.latent_outputs import write_clusters
     from ..vae.latent_space import cluster_study
 
     sa, sb = _load(a, spz_frame), _load(b, spz_frame)
@@ -218,33 +202,12 @@ def cluster_cmd(
     result = {**study, "a": str(a), "b": str(b), "count": len(splats), "normalise": normalise,
               "models": {name: codec.model_id for name, codec in codecs.items()}}
     if out is not None:
-        _write_cluster_outputs(out, splats, truth, labels, width, height)
+        write_clusters(out, splats, truth, labels, width, height)
     if as_json:
         _print_json(result)
         return
     for name, ari in study["ari"].items():
         console.print(f"{name}: ARI {ari['features']:.3f} (features), {ari['features+position']:.3f} (+position)")
-
-
-def _write_cluster_outputs(out: Path, splats, truth, labels: dict, width: int, height: int) -> None:
-    from .. import save
-    from ..edit import colour_by_label
-    from ..imageio import contact_sheet, save_image
-    from ..io import ply
-    from ..orbit import orbit_cameras
-    from ..render import render
-
-    out.mkdir(parents=True, exist_ok=True)
-    save(splats, out / "composite.ply")
-    cam = orbit_cameras(splats, 1, width, height, elevation_degrees=35.0)[0]
-    panels, names = [], []
-    for name, lab in [("truth", {"features": truth})] + list(labels.items()):
-        if name != "truth":
-            ply.write(splats, out / f"clusters_{name}.ply", extra={"cluster": lab["features"]})
-        for key, value in lab.items():
-            panels.append(render(colour_by_label(splats, value), cam).rgb.clamp(0, 1))
-            names.append(name if key == "features" else f"{name} +position")
-    save_image(contact_sheet(panels, names, columns=len(panels), max_tile_width=width), out / "clusters.png")
 
 
 @vae_app.command("uniqueness")
