@@ -3,7 +3,7 @@
 For each scene and model, reconstructs the scene and renders (8 orbit views, 640x480, the cameras of
 ``splatfield compare``) the original with one part of the reconstruction put in at a time: the PSNR of
 each hybrid against the original says how much that part alone costs. Scales are compared axis by axis
-in canonical order (sorted descending, see ``splatfield.vae.models.canonical_rotation``). Also prints the
+in canonical order (sorted descending, see ``splatfield.geometry.canonical_rotation``). Also prints the
 log-scale error per sorted axis, and, for SH-3 models, how much of each SH band the latent carries at all:
 the R^2 of a linear probe z -> band coefficients on random training Gaussians (fit on 20,000, scored on
 4,000 others), beside the R^2 of the decoded coefficients.
@@ -22,9 +22,9 @@ import torch
 import splatfield as sf
 from splatfield import vae
 from splatfield.compare import compare_scenes
+from splatfield.geometry import canonical_rotation
 from splatfield.orbit import orbit_cameras
 from splatfield.splats import Splats
-from splatfield.vae.models import canonical_rotation
 
 REPO = Path(__file__).resolve().parents[1]
 

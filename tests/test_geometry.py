@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from splatfield.geometry import (
+    canonical_rotation,
     orthogonal_polar_factor,
     quat_to_rotmat,
     quat_to_rotmat_into,
@@ -96,3 +97,21 @@ def test_polar_factor_is_the_rotation_part_with_its_signed_permutation():
     perm = torch.tensor([[0.0, -1, 0], [0, 0, 1], [1, 0, 0]])  # a signed permutation of the template axes
     a = rot * scales[:, None, :] @ perm
     torch.testing.assert_close(orthogonal_polar_factor(a), rot @ perm, atol=1e-5, rtol=0)
+
+
+def test_canonical_rotation_same_ellipsoid_and_unique():
+    from splatfield.splats import Splats
+    from splatfield.vae.data import random_training_splats
+
+    s = random_training_splats(200, 0, torch.Generator().manual_seed(0))
+    q, ls = canonical_rotation(s.quats, s.log_scales)
+    canon = Splats(means=s.means, quats=q, log_scales=ls, opacity_logits=s.opacity_logits, sh=s.sh)
+    assert torch.allclose(canon.covariances, s.covariances, atol=1e-5, rtol=1e-4)
+    assert torch.all(ls[:, :-1] >= ls[:, 1:])
+    # an equivalent parameterisation: permute axes and turn 180 degrees about a local axis
+    perm = torch.tensor([2, 0, 1])
+    rot = s.rotations[:, :, perm]
+    rot[:, :, 0] *= -1
+    rot[:, :, 1] *= -1
+    q2, ls2 = canonical_rotation(-rotmat_to_quat(rot), s.log_scales[:, perm])
+    assert torch.allclose(ls2, ls) and torch.allclose(q2, q, atol=1e-5)

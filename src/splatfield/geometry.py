@@ -126,3 +126,36 @@ def orthogonal_polar_factor(a: Tensor) -> Tensor:
     """
     u, _, vh = torch.linalg.svd(a)
     return u @ vh
+
+
+def canonical_rotation(quats: Tensor, log_scales: Tensor) -> tuple[Tensor, Tensor]:
+    """One canonical parameter vector among the 24 that describe the same Gaussian ellipsoid.
+
+    A Gaussian is unchanged by permuting its local axes together with its scales, by flipping an axis,
+    and by q -> -q. This sorts the scales in descending order (permuting the rotation's columns, flipping
+    one to keep det = +1) and, of the four remaining quaternions (the 180-degree turns about the local
+    axes: q, q*i, q*j, q*k, whose scalar parts are w, -x, -y, -z), keeps the one with the largest |scalar
+    part|, sign-fixed to be positive. Continuous except where scales tie or scalar parts tie.
+
+    Args:
+        quats: (N, 4) (w, x, y, z), any length; log_scales: (N, 3) natural logs of the standard deviations.
+
+    Returns:
+        unit quats (N, 4) and sorted log-scales (N, 3).
+    """
+    sorted_ls, order = log_scales.sort(dim=-1, descending=True)
+    rot = quat_to_rotmat(quats)
+    rot = rot.gather(-1, order.unsqueeze(-2).expand(-1, 3, -1))
+    flip = torch.linalg.det(rot) < 0
+    rot = torch.cat([rot[..., :2], torch.where(flip[:, None, None], -rot[..., 2:], rot[..., 2:])], -1)
+    q = rotmat_to_quat(rot)
+    w, x, y, z = q.unbind(-1)
+    cands = torch.stack([
+        torch.stack([w, x, y, z], -1),
+        torch.stack([-x, w, z, -y], -1),
+        torch.stack([-y, -z, w, x], -1),
+        torch.stack([-z, y, -x, w], -1),
+    ], -2)  # (N, 4, 4)
+    best = cands[..., 0].abs().argmax(-1)
+    q = cands.gather(-2, best[:, None, None].expand(-1, 1, 4)).squeeze(-2)
+    return torch.where(q[:, :1] < 0, -q, q), sorted_ls

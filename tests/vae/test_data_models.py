@@ -13,7 +13,6 @@ from splatfield.vae.models import (
     LOGVAR_RANGE,
     SFVAE,
     ParamVAE,
-    canonical_rotation,
     count_parameters,
     default_sfvae_params,
     model_from_config,
@@ -126,24 +125,6 @@ def test_default_capacities_match():
         p = ParamVAE(sh_degree=deg)
         assert abs(count_parameters(p) / count_parameters(sf) - 1) < 0.02
         assert p.latent_dim == sf.latent_dim == 32
-
-
-def test_canonical_rotation_same_ellipsoid_and_unique():
-    g = torch.Generator().manual_seed(0)
-    s = random_training_splats(200, 0, g)
-    q, ls = canonical_rotation(s.quats, s.log_scales)
-    canon = Splats(s.means, q, ls, s.opacity_logits, s.sh)
-    assert torch.allclose(canon.covariances, s.covariances, atol=1e-5, rtol=1e-4)
-    assert torch.all(ls[:, :-1] >= ls[:, 1:])
-    # an equivalent parameterisation: permute axes and turn 180 degrees about a local axis
-    perm = torch.tensor([2, 0, 1])
-    rot = s.rotations[:, :, perm]
-    rot[:, :, 0] *= -1
-    rot[:, :, 1] *= -1
-    from splatfield.geometry import rotmat_to_quat
-
-    q2, ls2 = canonical_rotation(-rotmat_to_quat(rot), s.log_scales[:, perm])
-    assert torch.allclose(ls2, ls) and torch.allclose(q2, q, atol=1e-5)
 
 
 def test_param_representation_round_trip():

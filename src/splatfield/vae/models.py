@@ -17,7 +17,7 @@ import torch
 from torch import Tensor, nn
 
 from ..field import sphere_template
-from ..geometry import orthogonal_polar_factor, quat_to_rotmat, rotmat_to_quat
+from ..geometry import canonical_rotation, orthogonal_polar_factor
 from ..sh import num_sh_coeffs
 from ..splats import Splats
 
@@ -217,39 +217,6 @@ _LOG_SCALE_UNIT = 4.0  # relative log-scales span about [-8, 0]; dividing by 4 g
 _OPACITY_EPS = 1e-6
 
 
-def canonical_rotation(quats: Tensor, log_scales: Tensor) -> tuple[Tensor, Tensor]:
-    """One canonical parameter vector among the 24 that describe the same Gaussian ellipsoid.
-
-    A Gaussian is unchanged by permuting its local axes together with its scales, by flipping an axis,
-    and by q -> -q. This sorts the scales in descending order (permuting the rotation's columns, flipping
-    one to keep det = +1) and, of the four remaining quaternions (the 180-degree turns about the local
-    axes: q, q*i, q*j, q*k, whose scalar parts are w, -x, -y, -z), keeps the one with the largest |scalar
-    part|, sign-fixed to be positive. Continuous except where scales tie or scalar parts tie.
-
-    Args:
-        quats: (N, 4) wxyz (any length); log_scales: (N, 3).
-
-    Returns:
-        unit quats (N, 4) and sorted log-scales (N, 3).
-    """
-    sorted_ls, order = log_scales.sort(dim=-1, descending=True)
-    rot = quat_to_rotmat(quats)
-    rot = rot.gather(-1, order.unsqueeze(-2).expand(-1, 3, -1))
-    flip = torch.linalg.det(rot) < 0
-    rot = torch.cat([rot[..., :2], torch.where(flip[:, None, None], -rot[..., 2:], rot[..., 2:])], -1)
-    q = rotmat_to_quat(rot)
-    w, x, y, z = q.unbind(-1)
-    cands = torch.stack([
-        torch.stack([w, x, y, z], -1),
-        torch.stack([-x, w, z, -y], -1),
-        torch.stack([-y, -z, w, x], -1),
-        torch.stack([-z, y, -x, w], -1),
-    ], -2)  # (N, 4, 4)
-    best = cands[..., 0].abs().argmax(-1)
-    q = cands.gather(-2, best[:, None, None].expand(-1, 1, 4)).squeeze(-2)
-    return torch.where(q[:, :1] < 0, -q, q), sorted_ls
-
-
 def _mlp_vae_params(n_features: int, width: int, latent_dim: int, depth: int) -> int:
     hidden = (depth - 1) * (width * width + width)
     encoder = n_features * width + width + hidden + 2 * (width * latent_dim + latent_dim)
@@ -401,5 +368,5 @@ def count_parameters(model: nn.Module) -> int:
     return sum(p.numel() for p in model.parameters() if p.requires_grad)
 
 
-__all__ = ["SFVAE", "ParamVAE", "canonical_rotation", "count_parameters", "default_sfvae_params",
+__all__ = ["SFVAE", "ParamVAE", "count_parameters", "default_sfvae_params",
            "model_from_config"]
