@@ -17,3 +17,13 @@ class SplatValidationError(SplatfieldError, ValueError):
 
 class CameraFormatError(SplatfieldError, ValueError):
     """A camera file (COLMAP, transforms.json, splatfield JSON) cannot be read."""
+
+
+class ModelFileError(SplatfieldError, ValueError):
+    """A VAE model file cannot be used: not a safetensors file (or cut short), not a splatfield model, or
+    weights that do not fit the architecture its metadata describes."""
+
+
+class ConfigMismatchError(SplatfieldError, ValueError):
+    """A training config does not fit what the run continues from: the ``init`` model's architecture, or
+    the saved config of the run being resumed."""

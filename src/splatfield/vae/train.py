@@ -7,12 +7,15 @@
     val.csv                          one row per validation
     checkpoints/step-NNNNNNN/        model.safetensors (weights + config metadata) and
                                      train_state.safetensors (optimizer state, RNG states, step)
-    latest.json                      which checkpoint is the newest (replaced atomically)
+    latest.json                      which checkpoint is committed (replaced atomically, last)
     model.safetensors                the final model (loadable with ``splatfield.vae.load``)
 
 Every random draw comes from a seeded data generator or the seeded global torch RNG, and both states are
-checkpointed, so an interrupted run resumed from its last checkpoint ends with the same weights as an
-uninterrupted one (same machine, same thread count).
+checkpointed, so an interrupted run resumed from its last checkpoint ends with the same weights and logs
+as an uninterrupted one (same machine, same thread count), however it was interrupted: a checkpoint only
+ever holds the state between two whole steps (Ctrl-C waits for the step to end), is written into a
+hidden folder renamed into place when complete, and counts once ``latest.json`` names it, so a process
+killed at any moment leaves the previous checkpoint in charge.
 """
 
 from __future__ import annotations
@@ -21,18 +24,21 @@ import csv
 import dataclasses
 import json
 import math
+import os
 import shutil
+import signal
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import torch
-from safetensors.torch import load as st_load
 from safetensors.torch import save as st_save
 from torch import Tensor
 
 from .._atomic import atomic_write
+from ..errors import ConfigMismatchError, ModelFileError
 from ..sh import sh_to_rgb
 from ..splats import Splats
 from .data import GaussianDistribution, SplatStream, validation_splats
@@ -41,6 +47,7 @@ from .models import SFVAE, ParamVAE, model_from_config
 
 MODEL_FILE = "model.safetensors"
 STATE_FILE = "train_state.safetensors"
+LATEST_FILE = "latest.json"
 META_KEY = "splatfield_vae"
 # Fields that may change between an interrupted run and its resumption without changing the trajectory.
 _RUNTIME_FIELDS = {"val_every", "ckpt_every", "log_every", "keep_checkpoints", "device"}
@@ -334,18 +341,63 @@ def save_model(model: SFVAE | ParamVAE, path: str | Path, step: int, extra: dict
         f.write(data)
 
 
-def load_model(path: str | Path, device: str | torch.device = "cpu") -> tuple[SFVAE | ParamVAE, dict]:
-    """Read a model file written by :func:`save_model` -> (model in eval mode, metadata)."""
-    from safetensors import safe_open
+def _read_safetensors(path: Path) -> tuple[dict[str, Tensor], dict[str, str]]:
+    """Every tensor and the metadata of a safetensors file, read in one pass."""
+    from safetensors import SafetensorError, safe_open
 
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            return {k: f.get_tensor(k) for k in f.keys()}, f.metadata() or {}
+    except SafetensorError as e:
+        raise ModelFileError(f"{path} is not a readable safetensors file (truncated or corrupt?): {e}") from None
+
+
+def _load_weights(model: SFVAE | ParamVAE, tensors: dict[str, Tensor], path: Path) -> None:
+    """Load ``tensors`` into ``model``, or raise one ModelFileError naming every tensor that does not fit."""
+    expected = model.state_dict().keys()
+    missing, unexpected = sorted(expected - tensors.keys()), sorted(tensors.keys() - expected)
+    problems = [f"{what} {_few(names)}" for what, names in (("missing", missing), ("unexpected", unexpected))
+                if names]
+    if not problems:
+        try:
+            model.load_state_dict(tensors)
+        except RuntimeError as e:
+            # Which shapes fit is only known after the model's load hooks (old Conv1d-shaped weights load
+            # into Linear layers), so torch decides; it lists one "size mismatch for NAME: ..." per line.
+            lines = [line.strip().rstrip(".") for line in str(e).splitlines()[1:] if line.strip()]
+            problems = [_few(lines, limit=2, sep="; ")]
+    if problems:
+        raise ModelFileError(f"{path}: weights do not fit the {model.kind} architecture in its metadata: "
+                             + "; ".join(problems))
+
+
+def _few(items: list[str], limit: int = 4, sep: str = ", ") -> str:
+    """The first ``limit`` items and how many more: a message stays one readable line."""
+    return sep.join(items[:limit]) + (f" and {len(items) - limit} more" if len(items) > limit else "")
+
+
+def load_model(path: str | Path, device: str | torch.device = "cpu") -> tuple[SFVAE | ParamVAE, dict]:
+    """Read a model file written by :func:`save_model` -> (model in eval mode, metadata).
+
+    Raises:
+        FileNotFoundError: no file at ``path``.
+        ModelFileError: the file is not safetensors (or is truncated / corrupt), is a safetensors file
+            without splatfield metadata, its metadata does not build a model, or its weights do not fit
+            that model (missing, unexpected or misshapen tensors). The one-line message names the file.
+    """
     path = Path(path)
-    with safe_open(str(path), framework="pt") as f:
-        raw = (f.metadata() or {}).get(META_KEY)
+    tensors, metadata = _read_safetensors(path)
+    raw = metadata.get(META_KEY)
     if raw is None:
-        raise ValueError(f"{path} is not a splatfield VAE model file (no '{META_KEY}' metadata)")
-    meta = json.loads(raw)
-    model = model_from_config(meta["config"])
-    model.load_state_dict(st_load(path.read_bytes()))
+        raise ModelFileError(f"{path} is not a splatfield VAE model file: it has no '{META_KEY}' metadata")
+    try:
+        meta = json.loads(raw)
+        model = model_from_config(meta["config"])
+    except (ValueError, TypeError, KeyError, AttributeError, RuntimeError) as e:
+        # Building runs the constructors on untrusted values: any of these means "not a model we can build".
+        raise ModelFileError(f"{path}: its '{META_KEY}' metadata does not describe a model "
+                             f"({type(e).__name__}: {e})") from None
+    _load_weights(model, tensors, path)
     return model.to(device).eval(), meta
 
 
@@ -355,10 +407,12 @@ def _load_init(model: SFVAE | ParamVAE, init: str) -> None:
 
     path, _ = resolve_model_file(init)
     source, _ = load_model(path)
-    if source.config != model.config:
-        mine, theirs = model.config, source.config
-        diff = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
-        raise ValueError(f"init model {init!r} has another architecture: differs in {', '.join(diff)}")
+    mine, theirs = model.config, source.config
+    diff = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
+    if diff:
+        values = "; ".join(f"{k}: {mine.get(k)!r} in the config, {theirs.get(k)!r} in the model" for k in diff)
+        raise ConfigMismatchError(f"init model {init!r} has another architecture: differs in {', '.join(diff)} "
+                                  f"({values})")
     model.load_state_dict(source.state_dict())
 
 
@@ -389,65 +443,118 @@ def _restore_optimizer(opt: torch.optim.Optimizer, tensors: dict[str, Tensor], m
 
 
 def _save_checkpoint(out_dir: Path, model: SFVAE | ParamVAE, opt: torch.optim.Optimizer, stream: SplatStream,
-                     step: int, keep: int) -> None:
-    ckpt = out_dir / "checkpoints" / f"step-{step:07d}"
-    ckpt.mkdir(parents=True, exist_ok=True)
-    save_model(model, ckpt / MODEL_FILE, step)
+                     step: int, elapsed_s: float, keep: int, logs: list[_CsvLog]) -> None:
+    """Commit the state after ``step`` whole steps: written aside, renamed into place, then named in latest.json.
+
+    Only a complete ``checkpoints/step-N`` folder is ever renamed into place, and ``latest.json`` (the
+    commit) is replaced after it, so a process killed at any moment leaves ``latest.json`` naming a whole
+    checkpoint; the leftovers of the write it died in are ignored on resume and removed by the next commit.
+    """
+    root = out_dir / "checkpoints"
+    final = root / f"step-{step:07d}"
+    partial = root / f".{final.name}.partial"
+    shutil.rmtree(partial, ignore_errors=True)
+    partial.mkdir(parents=True)
+    save_model(model, partial / MODEL_FILE, step)
     tensors, opt_meta = _optimizer_tensors(opt)
     tensors["rng.data"] = stream.state()
     tensors["rng.torch"] = torch.get_rng_state()
     if torch.cuda.is_available():
         tensors["rng.cuda"] = torch.cuda.get_rng_state()
-    data = st_save(tensors, metadata={META_KEY: json.dumps({"step": step, "optimizer": opt_meta})})
-    with atomic_write(ckpt / STATE_FILE) as f:
+    meta = {"step": step, "elapsed_s": elapsed_s, "optimizer": opt_meta}
+    data = st_save(tensors, metadata={META_KEY: json.dumps(meta)})
+    with atomic_write(partial / STATE_FILE) as f:
         f.write(data)
-    # The pointer is replaced last: a crash mid-checkpoint leaves the previous checkpoint in charge.
-    with atomic_write(out_dir / "latest.json", "w") as f:
-        json.dump({"step": step, "dir": str(ckpt.relative_to(out_dir))}, f)
-    old = sorted((out_dir / "checkpoints").glob("step-*"))[:-keep] if keep > 0 else []
-    for d in old:
-        if d != ckpt:
-            shutil.rmtree(d, ignore_errors=True)
+    # The logs' rows up to this step must be on disk before the commit vouches for them.
+    for log in logs:
+        log.sync()
+    # A folder of this step can only be an uncommitted one: checkpoints are written for steps past the
+    # committed one, so this is the leftover of a process killed before its commit.
+    if final.exists():
+        shutil.rmtree(final)
+    os.replace(partial, final)
+    with atomic_write(out_dir / LATEST_FILE, "w") as f:
+        json.dump({"step": step, "dir": str(final.relative_to(out_dir))}, f)
+    done = sorted(d for d in root.glob("step-*") if d.name <= final.name)
+    leftovers = [*root.glob(".step-*.partial"), *(d for d in root.glob("step-*") if d.name > final.name)]
+    for d in leftovers + (done[:-keep] if keep > 0 else []):
+        shutil.rmtree(d, ignore_errors=True)
 
 
 def _load_checkpoint(out_dir: Path, model: SFVAE | ParamVAE, opt: torch.optim.Optimizer, stream: SplatStream,
-                     device: torch.device) -> int:
-    latest = json.loads((out_dir / "latest.json").read_text())
+                     device: torch.device) -> tuple[int, float]:
+    """Restore the committed checkpoint -> (its step, training seconds spent until then)."""
+    latest = json.loads((out_dir / LATEST_FILE).read_text())
     ckpt = out_dir / latest["dir"]
-    model.load_state_dict(st_load((ckpt / MODEL_FILE).read_bytes()))
-    raw = (ckpt / STATE_FILE).read_bytes()
-    tensors = st_load(raw)
-    from safetensors import safe_open
-
-    with safe_open(str(ckpt / STATE_FILE), framework="pt") as f:
-        meta = json.loads(f.metadata()[META_KEY])
+    weights, _ = _read_safetensors(ckpt / MODEL_FILE)
+    _load_weights(model, weights, ckpt / MODEL_FILE)
+    tensors, metadata = _read_safetensors(ckpt / STATE_FILE)
+    meta = json.loads(metadata[META_KEY])
     _restore_optimizer(opt, tensors, meta["optimizer"], device)
     stream.set_state(tensors["rng.data"])
     torch.set_rng_state(tensors["rng.torch"])
     if "rng.cuda" in tensors and torch.cuda.is_available():
         torch.cuda.set_rng_state(tensors["rng.cuda"])
-    return int(meta["step"])
+    # Checkpoints from before the clock was saved restart it at zero.
+    return int(meta["step"]), float(meta.get("elapsed_s", 0.0))
+
+
+class _InterruptAtStepEnd:
+    """Holds Ctrl-C (SIGINT) until the current step is whole, so the checkpoint written for it is consistent.
+
+    Raising at once would leave the data stream and the RNG past the step's draws (or the weights half
+    updated) while the step counter is not, and a resume from that checkpoint would take another path.
+    A second Ctrl-C raises at once (the last committed checkpoint stays in charge). Signals only reach the
+    main thread, so elsewhere nothing is installed and ``pending`` stays False.
+    """
+
+    pending = False
+
+    def __enter__(self) -> _InterruptAtStepEnd:
+        self._installed = threading.current_thread() is threading.main_thread()
+        if self._installed:
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum: int, frame: object) -> None:
+        if self.pending:
+            raise KeyboardInterrupt
+        self.pending = True
+
+    def __exit__(self, exc_type: type[BaseException] | None, *exc: object) -> None:
+        if self._installed:
+            # None: the previous handler was not set from Python; Python's own is the closest equivalent.
+            signal.signal(signal.SIGINT, signal.default_int_handler if self._previous is None else self._previous)
+        if self.pending and exc_type is None:
+            raise KeyboardInterrupt  # arrived after the last step's check: that step is committed already
 
 
 # ------------------------------------------------------------------------------------------ logs
 class _CsvLog:
-    """Append-only CSV whose rows after a resumed step are dropped (they will be produced again)."""
+    """Append-only CSV, one row per logged step; on resume it keeps exactly the rows of the committed steps.
 
-    def __init__(self, path: Path, keep_until_step: int | None) -> None:
+    Rows of later steps (written before the process died) are dropped, as is a last line without its
+    newline: the row a process was killed while appending. Both are produced again by the resumed run.
+    """
+
+    def __init__(self, path: Path, committed_step: int | None) -> None:
         self.path = path
         self.fields: list[str] | None = None
-        if keep_until_step is not None and path.exists():
-            with path.open(newline="") as f:
-                rows = list(csv.DictReader(f))
-            rows = [r for r in rows if int(r["step"]) <= keep_until_step]
-            self.fields = list(rows[0].keys()) if rows else None
-            with atomic_write(path, "w", newline="") as f:
-                if self.fields:
-                    w = csv.DictWriter(f, fieldnames=self.fields)
-                    w.writeheader()
-                    w.writerows(rows)
-        elif path.exists():
-            path.unlink()
+        if committed_step is None:
+            path.unlink(missing_ok=True)
+            return
+        if not path.exists():
+            return
+        lines = path.read_text().splitlines(keepends=True)
+        if lines and not lines[-1].endswith("\n"):
+            lines.pop()
+        rows = [r for r in csv.DictReader(lines) if int(r["step"]) <= committed_step]
+        self.fields = list(rows[0].keys()) if rows else None
+        with atomic_write(path, "w", newline="") as f:
+            if self.fields:
+                w = csv.DictWriter(f, fieldnames=self.fields)
+                w.writeheader()
+                w.writerows(rows)
 
     def write(self, row: dict[str, float | int]) -> None:
         new = self.fields is None
@@ -458,6 +565,12 @@ class _CsvLog:
             if new:
                 w.writeheader()
             w.writerow(row)
+
+    def sync(self) -> None:
+        """Flush the rows written so far to the disk (the OS may hold them in memory)."""
+        if self.path.exists():
+            with self.path.open("rb") as f:
+                os.fsync(f.fileno())
 
 
 def _load_pool(paths: list[str]) -> Splats | None:
@@ -483,23 +596,31 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = True, progres
 
     Returns:
         Path of the final model file (``out_dir/model.safetensors``), or of the newest checkpoint's model
-        file when stopped early. Ctrl-C also writes a checkpoint before re-raising.
+        file when stopped early. Ctrl-C lets the current step finish, writes a checkpoint and raises
+        KeyboardInterrupt; a second Ctrl-C raises at once (the last checkpoint stays in charge).
+
+    Raises:
+        ConfigMismatchError: resuming with a config that differs from the saved one in more than the
+            runtime fields, or ``config.init`` names a model of another architecture.
+        ModelFileError: ``config.init`` or a checkpoint is not a readable model file.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     device = _device(config.device)
     total = config.total_steps
-    resuming = resume and (out_dir / "latest.json").exists()
+    resuming = resume and (out_dir / LATEST_FILE).exists()
     if resuming:
         saved = TrainConfig.from_json(out_dir / "config.json").to_dict()
         mine = config.to_dict()
         diff = sorted(k for k in mine if k not in _RUNTIME_FIELDS and mine[k] != saved.get(k))
         if diff:
-            raise ValueError(f"cannot resume {out_dir}: config differs in {', '.join(diff)} "
-                             "(use resume=False to start over)")
-    elif (out_dir / "checkpoints").exists():
-        shutil.rmtree(out_dir / "checkpoints")
-        (out_dir / "latest.json").unlink(missing_ok=True)
+            raise ConfigMismatchError(f"cannot resume {out_dir}: config differs in {', '.join(diff)} "
+                                      "(resume=False, or --no-resume, starts it over)")
+    else:
+        # A fresh run: nothing of an earlier one may pass for this one's checkpoint or final model.
+        shutil.rmtree(out_dir / "checkpoints", ignore_errors=True)
+        (out_dir / LATEST_FILE).unlink(missing_ok=True)
+        (out_dir / MODEL_FILE).unlink(missing_ok=True)
     config.save(out_dir / "config.json")
 
     torch.manual_seed(config.seed)
@@ -509,7 +630,7 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = True, progres
                          _load_pool(config.pool_paths), config.pool_fraction)
     if config.init is not None and not resuming:
         _load_init(model, config.init)
-    step = _load_checkpoint(out_dir, model, opt, stream, device) if resuming else 0
+    step, elapsed_before = _load_checkpoint(out_dir, model, opt, stream, device) if resuming else (0, 0.0)
     val_set = validation_splats(config.val_size, config.sh_degree, config.val_seed, config.distribution())
     log = _CsvLog(out_dir / "log.csv", step if resuming else None)
     val_log = _CsvLog(out_dir / "val.csv", step if resuming else None)
@@ -521,36 +642,38 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = True, progres
     bar = Progress(TextColumn("[bold]vae train"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
                    TextColumn("{task.fields[info]}"), TimeElapsedColumn(), TimeRemainingColumn(),
                    disable=not progress)
-    t0 = time.perf_counter()
-    try:
-        with bar:
-            task = bar.add_task("train", total=total, completed=step, info="")
-            while step < end:
-                lr = lr_at(config, step)
-                for group in opt.param_groups:
-                    group["lr"] = lr
-                terms = batch_losses(model, next(stream).to(device), config, field_loss, device)
-                opt.zero_grad(set_to_none=True)
-                terms["loss"].backward()
-                if config.grad_clip > 0:
-                    torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip)
-                opt.step()
-                step += 1
-                values = {k: float(v.detach()) for k, v in terms.items()}
-                if step % config.log_every == 0 or step == end:
-                    elapsed = time.perf_counter() - t0
-                    log.write({"step": step, "lr": lr, **values, "elapsed_s": round(elapsed, 3)})
-                bar.update(task, completed=step, info=f"loss {values['loss']:.4g}")
-                if step % config.val_every == 0 or step == total:
-                    metrics = evaluate(model, val_set, config, device, chunk=config.batch_size)
-                    val_log.write({"step": step, **metrics})
-                if step % config.ckpt_every == 0 or step == end:
-                    _save_checkpoint(out_dir, model, opt, stream, step, config.keep_checkpoints)
-    except KeyboardInterrupt:
-        _save_checkpoint(out_dir, model, opt, stream, step, config.keep_checkpoints)
-        raise
+    t0 = time.perf_counter() - elapsed_before  # elapsed_s counts training time across resumptions
+    with _InterruptAtStepEnd() as interrupt, bar:
+        task = bar.add_task("train", total=total, completed=step, info="")
+        while step < end:
+            lr = lr_at(config, step)
+            for group in opt.param_groups:
+                group["lr"] = lr
+            terms = batch_losses(model, next(stream).to(device), config, field_loss, device)
+            opt.zero_grad(set_to_none=True)
+            terms["loss"].backward()
+            if config.grad_clip > 0:
+                torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip)
+            opt.step()
+            step += 1
+            values = {k: float(v.detach()) for k, v in terms.items()}
+            if step % config.log_every == 0 or step == end:
+                elapsed = time.perf_counter() - t0
+                log.write({"step": step, "lr": lr, **values, "elapsed_s": round(elapsed, 3)})
+            bar.update(task, completed=step, info=f"loss {values['loss']:.4g}")
+            if step % config.val_every == 0 or step == total:
+                metrics = evaluate(model, val_set, config, device, chunk=config.batch_size)
+                val_log.write({"step": step, **metrics})
+            # Read once: a Ctrl-C arriving after this line is handled at the end of the next step (or on
+            # leaving the loop), never between this step's checkpoint and the raise.
+            interrupted = interrupt.pending
+            if step % config.ckpt_every == 0 or step == end or interrupted:
+                _save_checkpoint(out_dir, model, opt, stream, step, time.perf_counter() - t0,
+                                 config.keep_checkpoints, [log, val_log])
+            if interrupted:
+                raise KeyboardInterrupt
     if step < total:
-        latest = json.loads((out_dir / "latest.json").read_text())
+        latest = json.loads((out_dir / LATEST_FILE).read_text())
         return out_dir / latest["dir"] / MODEL_FILE
     save_model(model, out_dir / MODEL_FILE, step, {"train_config": config.to_dict()})
     return out_dir / MODEL_FILE
