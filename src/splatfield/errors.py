@@ -27,3 +27,23 @@ class ModelFileError(SplatfieldError, ValueError):
 class ConfigMismatchError(SplatfieldError, ValueError):
     """A training config does not fit what the run continues from: the ``init`` model's architecture, or
     the saved config of the run being resumed."""
+
+
+class FormatRangeError(SplatfieldError, ValueError):
+    """Valid splats hold values the target format cannot store (e.g. SPZ positions beyond its fixed point)."""
+
+
+class LatentsFormatError(SplatfieldError, ValueError):
+    """A file is not a latents file as `Latents.save` writes it (not an .npz, missing or malformed arrays)."""
+
+
+class LatentsModelError(SplatfieldError, ValueError):
+    """Latents were written by another model than the codec asked to decode them."""
+
+
+class SplatfieldWarning(UserWarning):
+    """Base class of the warnings splatfield issues on purpose. The CLI prints each on one line."""
+
+
+class DataLossWarning(SplatfieldWarning):
+    """Data was dropped because a format cannot hold it (e.g. SH bands above degree 0 written to .splat)."""

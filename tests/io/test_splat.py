@@ -2,17 +2,26 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+import warnings
 
 import numpy as np
 import pytest
 import torch
 
 import splatfield as sf
-from splatfield.errors import SplatFormatError, SplatValidationError
+from splatfield.errors import DataLossWarning, SplatFormatError, SplatValidationError
 from splatfield.example import random_splats
 from splatfield.io import splat
 from splatfield.sh import C0
+
+
+@contextlib.contextmanager
+def _no_warning():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        yield
 
 
 def _records(path) -> np.ndarray:
@@ -38,7 +47,8 @@ def test_record_layout(tmp_path):
 @pytest.mark.parametrize("degree", [0, 3])
 def test_round_trip_error_bounds(tmp_path, degree):
     s = random_splats(2000, degree, seed=degree)
-    splat.write(s, tmp_path / "a.splat")
+    with pytest.warns(DataLossWarning, match="bands 1-3 of the splats dropped") if degree else _no_warning():
+        splat.write(s, tmp_path / "a.splat")
     r = splat.read(tmp_path / "a.splat")
     assert len(r) == len(s) and r.sh_degree == 0
     assert torch.equal(r.means, s.means)
@@ -54,7 +64,8 @@ def test_round_trip_error_bounds(tmp_path, degree):
 
 def test_rewrite_is_stable(tmp_path):
     s = random_splats(2000, 1, seed=5)
-    splat.write(s, tmp_path / "a.splat")
+    with pytest.warns(DataLossWarning, match="SH band 1 of the splats dropped"):
+        splat.write(s, tmp_path / "a.splat")
     splat.write(splat.read(tmp_path / "a.splat"), tmp_path / "b.splat")
     a, b = _records(tmp_path / "a.splat"), _records(tmp_path / "b.splat")
     for field in ("position", "rgba"):
@@ -93,7 +104,8 @@ def test_sort_option(tmp_path):
 
 def test_load_save_dispatch_and_empty(tmp_path):
     s = random_splats(10, 2, seed=7)
-    sf.save(s, tmp_path / "x.splat")
+    with pytest.warns(DataLossWarning):
+        sf.save(s, tmp_path / "x.splat")
     assert sf.io.detect_format(tmp_path / "x.splat") == "splat"
     assert torch.equal(sf.load(tmp_path / "x.splat").means, s.means)
     splat.write(sf.Splats.empty(), tmp_path / "empty.splat")

@@ -34,9 +34,10 @@ import torch
 
 from .._atomic import atomic_write
 from ..errors import SplatFormatError
-from ..sh import C0, num_sh_coeffs, sh_degree_from_coeffs
+from ..sh import C0, num_sh_coeffs
 from ..splats import Splats
 from ._plyheader import PlyHeader, read_header
+from ._writing import checked_for_writing
 
 CHUNK_SIZE = 256
 
@@ -307,9 +308,14 @@ def write(splats: Splats, path: str | os.PathLike, morton: bool = True) -> None:
         morton: sort the splats into Morton order first (the default, as splat-transform does; the file's
             order then differs from ``splats``). With False the input order is kept, at the cost of larger
             chunk boxes and so coarser positions.
+
+    Raises:
+        SplatValidationError: the splats hold NaN, Inf outside opacity, or zero-length quaternions
+            (checked before anything is written).
     """
-    arrays = {k: v.astype(np.float32).astype(np.float64) for k, v in splats.numpy().items()}
-    n = len(splats)
+    s = checked_for_writing(splats)
+    arrays = {k: v.astype(np.float64) for k, v in s.numpy().items()}
+    n = len(s)
     order = morton_order(arrays["means"]) if morton else np.arange(n)
     num_chunks = -(-n // CHUNK_SIZE)
     # the last chunk is filled up with copies of the last splat, which leaves its bounds unchanged
@@ -346,7 +352,7 @@ def write(splats: Splats, path: str | os.PathLike, morton: bool = True) -> None:
         [pos_lo, pos_hi, scale_lo, scale_hi, color_lo, color_hi], axis=-1
     ).reshape(num_chunks, len(CHUNK_PROPERTIES))
 
-    degree = sh_degree_from_coeffs(splats.sh.shape[1])
+    degree = s.sh_degree
     per_channel = num_sh_coeffs(degree) - 1
     sh_rest = arrays["sh"][order, 1:].transpose(0, 2, 1).reshape(n, 3 * per_channel)
     sh_bytes = np.clip(np.trunc((sh_rest / 8 + 0.5) * 256), 0, 255).astype(np.uint8)

@@ -28,6 +28,7 @@ from ..errors import SplatFormatError, SplatValidationError
 from ..sh import num_sh_coeffs
 from ..splats import Splats
 from ._plyheader import PlyElement, PlyHeader, read_header
+from ._writing import checked_for_writing
 
 _REQUIRED = (
     "x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity",
@@ -334,10 +335,7 @@ def write(splats: Splats, path: str | os.PathLike, sh_degree: int | None = None,
             (checked before anything is written).
         ValueError: an extra property with a bad name, shape or type.
     """
-    s = splats.detach().to("cpu", torch.float32)
-    if sh_degree is not None:
-        s = s.with_sh_degree(sh_degree)
-    s.validate()
+    s = checked_for_writing(splats, sh_degree)
     names = property_names(s.sh_degree)
     n = len(s)
     extras = _extra_columns(extra, n, names)

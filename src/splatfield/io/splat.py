@@ -18,16 +18,32 @@ Conventions of this implementation:
 from __future__ import annotations
 
 import os
+import warnings
 
 import numpy as np
 import torch
 
 from .._atomic import atomic_write
-from ..errors import SplatFormatError, SplatValidationError
+from ..errors import DataLossWarning, SplatFormatError, SplatValidationError
 from ..sh import C0
 from ..splats import Splats
+from ._writing import checked_for_writing
 
 RECORD = np.dtype([("position", "<f4", 3), ("scale", "<f4", 3), ("rgba", "u1", 4), ("rotation", "u1", 4)])
+
+
+def record_count(path: str | os.PathLike) -> int:
+    """Splats in a ``.splat`` file, from its size.
+
+    Raises:
+        SplatFormatError: the size is not a multiple of 32 bytes.
+    """
+    size = os.path.getsize(path)
+    if size % RECORD.itemsize:
+        raise SplatFormatError(
+            f"{os.fspath(path)}: {size} bytes is not a multiple of the {RECORD.itemsize}-byte .splat record"
+        )
+    return size // RECORD.itemsize
 
 
 def read(path: str | os.PathLike, device: str | torch.device = "cpu", dtype: torch.dtype = torch.float32) -> Splats:
@@ -42,11 +58,7 @@ def read(path: str | os.PathLike, device: str | torch.device = "cpu", dtype: tor
             (NaN/Inf positions, non-positive or non-finite scales).
     """
     path = os.fspath(path)
-    size = os.path.getsize(path)
-    if size % RECORD.itemsize:
-        raise SplatFormatError(
-            f"{path}: {size} bytes is not a multiple of the {RECORD.itemsize}-byte .splat record"
-        )
+    record_count(path)
     records = np.fromfile(path, dtype=RECORD)
     means = records["position"].astype(np.float32)
     with np.errstate(divide="ignore", invalid="ignore"):  # zero / negative scales fail validation below
@@ -81,8 +93,15 @@ def write(splats: Splats, path: str | os.PathLike, sort: bool = False) -> None:
 
     Raises:
         SplatValidationError: the splats hold NaN, Inf outside opacity, or zero-length quaternions.
+
+    Warns:
+        DataLossWarning: the splats have SH bands above degree 0, which the format cannot hold.
     """
-    s = splats.detach().to("cpu", torch.float32).validate()
+    s = checked_for_writing(splats)
+    if s.sh_degree > 0:
+        bands = "band 1" if s.sh_degree == 1 else f"bands 1-{s.sh_degree}"
+        warnings.warn(f"{os.fspath(path)}: .splat stores SH degree 0; SH {bands} of the splats dropped",
+                      DataLossWarning, stacklevel=2)
     if sort:
         importance = (s.log_scales.double().sum(1).exp() * s.opacities.double()).numpy()
         s = s[torch.from_numpy(np.argsort(-importance, kind="stable"))]
@@ -96,4 +115,4 @@ def write(splats: Splats, path: str | os.PathLike, sort: bool = False) -> None:
         f.write(records.tobytes())
 
 
-__all__ = ["RECORD", "read", "write"]
+__all__ = ["RECORD", "read", "record_count", "write"]
