@@ -15,7 +15,7 @@ import zstandard
 from scipy.spatial import cKDTree
 
 import splatfield as sf
-from splatfield.errors import SplatFormatError
+from splatfield.errors import FormatRangeError, SplatFormatError
 from splatfield.example import random_splats
 from splatfield.io import compressed_ply, spz
 from splatfield.sh import eval_sh
@@ -222,12 +222,9 @@ def test_write_rejects_bad_options_and_far_positions(tmp_path):
         spz.write(s, tmp_path / "a.spz", version=5)
     with pytest.raises(ValueError, match="frame"):
         spz.write(s, tmp_path / "a.spz", frame="rub")
-    far = Splats(s.means * 3000, s.quats, s.log_scales, s.opacity_logits, s.sh)
-    with pytest.raises(ValueError, match="fewer fractional_bits"):
-        spz.write(far, tmp_path / "a.spz")
+    with pytest.raises(ValueError, match="fractional_bits must be in 0..23"):
+        spz.write(s, tmp_path / "a.spz", fractional_bits=24)
     assert list(tmp_path.iterdir()) == []
-    spz.write(far, tmp_path / "a.spz", fractional_bits=8)
-    assert (spz.read(tmp_path / "a.spz").means - far.means).abs().max() <= 0.5 / 256 + 1e-3
 
 
 # ------------------------------------------------------------------ frames
@@ -402,3 +399,80 @@ def test_legacy_bad_input(tmp_path):
     corrupt[20:30] = b"\xff" * 10  # deflate data
     with pytest.raises(SplatFormatError, match="corrupt gzip|truncated"):
         _read_bytes(tmp_path, bytes(corrupt))
+
+
+# ------------------------------------------------------------------ position range: fractional bits
+def _scaled(s: Splats, factor: float) -> Splats:
+    return Splats(s.means * factor, s.quats, s.log_scales, s.opacity_logits, s.sh)
+
+
+def _header_bits(path) -> int:
+    return spz.read_header(path).fractional_bits
+
+
+@pytest.mark.parametrize(("largest", "bits"), [(0.0, 12), (2047.0, 12), (2048.0, 11), (6000.0, 10),
+                                               (8_000_000.0, 0)])
+def test_fractional_bits_follow_the_scene_extent(tmp_path, largest, bits):
+    s = random_splats(50, seed=11)
+    s = _scaled(s, largest / float(s.means.abs().max())) if largest else Splats.empty()
+    path = tmp_path / "a.spz"
+    spz.write(s, path)
+    assert _header_bits(path) == bits
+    # the reader decodes with the header's bits: positions within half a step of 2^-bits
+    err = (spz.read(path, dtype=torch.float64).means - s.means.double()).abs().numpy().max(initial=0.0)
+    assert err <= 0.5 / (1 << bits) * (1 + 1e-6)
+
+
+def test_small_scenes_keep_the_reference_default_bytes(tmp_path):
+    s = random_splats(300, sh_degree=1, seed=12)
+    spz.write(s, tmp_path / "auto.spz")
+    spz.write(s, tmp_path / "twelve.spz", fractional_bits=spz.DEFAULT_FRACTIONAL_BITS)
+    assert (tmp_path / "auto.spz").read_bytes() == (tmp_path / "twelve.spz").read_bytes()
+
+
+@pytest.mark.parametrize("version", [2, 3, 4])
+def test_forced_fractional_bits_are_written_and_honoured(tmp_path, version):
+    s = random_splats(200, seed=13, extent=3.0)
+    path = tmp_path / "a.spz"
+    spz.write(s, path, version=version, fractional_bits=20)
+    assert spz.read_header(path) == spz.SpzHeader(version, 200, 0, 20, 0)
+    assert (spz.read(path, dtype=torch.float64).means - s.means.double()).abs().max() <= 0.5 / (1 << 20) + 1e-7
+
+
+def test_positions_beyond_the_forced_or_any_range_are_a_typed_error(tmp_path):
+    far = _scaled(random_splats(20, seed=14), 1.0)
+    far = Splats(far.means + torch.tensor([3000.0, 0, 0]), far.quats, far.log_scales, far.opacity_logits, far.sh)
+    with pytest.raises(FormatRangeError, match=r"beyond the \+-2,048 that SPZ holds with 12 fractional bits; "
+                                               r"at most 11 fit"):
+        spz.write(far, tmp_path / "a.spz", fractional_bits=12)
+    huge = Splats(far.means * 3000, far.quats, far.log_scales, far.opacity_logits, far.sh)
+    with pytest.raises(FormatRangeError, match="beyond SPZ's 24-bit fixed-point range"):
+        spz.write(huge, tmp_path / "a.spz")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_read_header_of_every_version_without_reading_the_streams(tmp_path):
+    s = random_splats(30, sh_degree=2, seed=15)
+    for version in (2, 3, 4):
+        spz.write(s, tmp_path / f"v{version}.spz", version=version, antialiased=True)
+        assert spz.read_header(tmp_path / f"v{version}.spz") == spz.SpzHeader(version, 30, 2, 12, 1)
+    data = (tmp_path / "v3.spz").read_bytes()
+    (tmp_path / "cut.spz").write_bytes(data[: len(data) // 2])  # the header survives, the streams do not
+    assert spz.read_header(tmp_path / "cut.spz").count == 30
+    (tmp_path / "tiny.spz").write_bytes(data[:12])
+    with pytest.raises(SplatFormatError, match="less than a header"):
+        spz.read_header(tmp_path / "tiny.spz")
+
+
+def test_splat_transform_reads_our_fractional_bits(tmp_path, splat_transform):
+    import subprocess
+
+    s = random_splats(500, seed=16, extent=1.0)
+    s = Splats(s.means * 9000.0, s.quats, s.log_scales, s.opacity_logits, s.sh)  # |x| up to ~9000: 9 bits
+    path = tmp_path / "far.spz"
+    spz.write(s, path, frame="as_stored")  # splat-transform keeps SPZ coordinates as stored
+    assert _header_bits(path) == 9
+    subprocess.run([str(splat_transform), "-w", "-q", str(path), str(tmp_path / "back.ply")], check=True,
+                   capture_output=True, timeout=300)
+    back = sf.load(tmp_path / "back.ply")
+    assert (back.means.double() - s.means.double()).abs().max() <= 0.5 / (1 << 9) + 1e-3

@@ -40,15 +40,17 @@ import struct
 import warnings
 import zlib
 from collections.abc import Iterator
+from typing import NamedTuple
 
 import numpy as np
 import torch
 import zstandard
 
 from .._atomic import atomic_write
-from ..errors import SplatFormatError
+from ..errors import DataLossWarning, FormatRangeError, SplatFormatError
 from ..sh import num_sh_coeffs
 from ..splats import Splats
+from ._writing import checked_for_writing
 
 MAGIC = 0x5053474E  # b"NGSP" little-endian
 LATEST_VERSION = 4
@@ -61,6 +63,8 @@ _V4_HEADER = struct.Struct("<IIIBBBBI12x")
 _LEGACY_HEADER = struct.Struct("<IIIBBBB")
 _TOC_ENTRY = struct.Struct("<QQ")
 _MAX_FRACTIONAL_BITS = 23  # positions are 24-bit signed: more fraction bits leave no integer part
+_MAX_FIXED = (1 << 23) - 1  # the largest magnitude of a 24-bit signed position
+DEFAULT_FRACTIONAL_BITS = 12  # the reference writer's: 1/4096-unit steps within +-2048
 _MAX_FILE_SH_DEGREE = 4
 _ZSTD_LEVEL = 12  # the reference writer's level
 # Decompressed data is produced in pieces of this size, so memory follows the data actually present and
@@ -74,6 +78,16 @@ _SQRT1_2 = float(np.sqrt(0.5))
 # basis functions are -y, z, -x; xy, yz, 2zz-xx-yy, xz, xx-yy; y(3xx-yy), xyz, y(4zz-xx-yy),
 # z(2zz-3xx-3yy), x(4zz-xx-yy), z(xx-yy), x(xx-3yy).
 SH_FLIP_SIGNS = np.array([-1, -1, 1, -1, 1, 1, -1, 1, -1, 1, -1, -1, 1, -1, 1], dtype=np.float64)
+
+
+class SpzHeader(NamedTuple):
+    """The fields of an SPZ header that describe its content."""
+
+    version: int
+    count: int
+    sh_degree: int
+    fractional_bits: int
+    flags: int
 
 
 def _check_frame(frame: str) -> None:
@@ -114,15 +128,52 @@ def _bounded_output(pieces: Iterator[bytes], limit: int, what: str) -> bytes:
     return bytes(out)
 
 
-def _legacy_header(head: bytes, path: str) -> tuple[int, int, int, int]:
-    """(version, splat count, SH degree, fractional bits) of a v1-3 header, checked."""
-    magic, version, n, degree, fractional_bits, _, _ = _LEGACY_HEADER.unpack_from(head)
+def _legacy_header(head: bytes, path: str) -> SpzHeader:
+    """The fields of a v1-3 header (the first 16 decompressed bytes), checked."""
+    magic, version, n, degree, fractional_bits, flags, _ = _LEGACY_HEADER.unpack_from(head)
     _check_magic_version(magic, version, path, legacy=True)
     _check_header(degree, fractional_bits, path)
-    return version, n, degree, fractional_bits
+    return SpzHeader(version, n, degree, fractional_bits, flags)
 
 
-def _read_legacy(data: bytes, path: str) -> tuple[int, int, int, int, list[bytes]]:
+def _v4_header(data: bytes, path: str) -> tuple[SpzHeader, int, int]:
+    """The fields of a v4 header, checked, with its stream count and table-of-contents offset."""
+    if len(data) < _V4_HEADER.size:
+        raise SplatFormatError(f"{path}: truncated: {len(data)} bytes, an SPZ v4 header has {_V4_HEADER.size}")
+    magic, version, n, degree, fractional_bits, flags, num_streams, toc_offset = _V4_HEADER.unpack_from(data)
+    _check_magic_version(magic, version, path, legacy=False)
+    _check_header(degree, fractional_bits, path)
+    return SpzHeader(version, n, degree, fractional_bits, flags), num_streams, toc_offset
+
+
+def read_header(path: str | os.PathLike) -> SpzHeader:
+    """The header of an SPZ file, checked, reading no more than it (of a v1-3 file: its first 16 bytes).
+
+    Raises:
+        SplatFormatError: not an SPZ file, an unsupported version or SH degree, or a truncated header.
+    """
+    path = os.fspath(path)
+    with open(path, "rb") as f:
+        start = f.read(_V4_HEADER.size)
+        if start[:2] != b"\x1f\x8b":
+            return _v4_header(start, path)[0]
+        inflater = zlib.decompressobj(16 + zlib.MAX_WBITS)
+        head, pending = b"", start
+        try:
+            while len(head) < _LEGACY_HEADER.size and not inflater.eof:
+                pending = pending or f.read(1 << 16)
+                if not pending:
+                    break
+                head += inflater.decompress(pending, _LEGACY_HEADER.size - len(head))
+                pending = inflater.unconsumed_tail
+        except zlib.error as e:
+            raise SplatFormatError(f"{path}: corrupt gzip stream: {e}") from None
+    if len(head) < _LEGACY_HEADER.size:
+        raise SplatFormatError(f"{path}: truncated: the gzip stream holds {len(head)} bytes, less than a header")
+    return _legacy_header(head, path)
+
+
+def _read_legacy(data: bytes, path: str) -> tuple[SpzHeader, list[bytes]]:
     """Decompress a v1-3 file no further than its header allows and split it into its streams."""
     inflater = zlib.decompressobj(16 + zlib.MAX_WBITS)
     body = bytearray()
@@ -136,8 +187,9 @@ def _read_legacy(data: bytes, path: str) -> tuple[int, int, int, int, list[bytes
                 break
             body += piece
             if limit is None and len(body) >= _LEGACY_HEADER.size:
-                version, n, degree, _ = _legacy_header(body, path)
-                limit = _LEGACY_HEADER.size + sum(_stream_sizes(n, version, degree)) + _LEGACY_TRAILER_LIMIT
+                header = _legacy_header(body, path)
+                sizes = _stream_sizes(header.count, header.version, header.sh_degree)
+                limit = _LEGACY_HEADER.size + sum(sizes) + _LEGACY_TRAILER_LIMIT
             if limit is not None and len(body) > limit:
                 raise SplatFormatError(
                     f"{path}: the gzip stream decompresses to more than the {limit} bytes its header implies"
@@ -148,19 +200,19 @@ def _read_legacy(data: bytes, path: str) -> tuple[int, int, int, int, list[bytes
         raise SplatFormatError(f"{path}: truncated: the gzip stream holds {len(body)} bytes, less than a header")
     if not inflater.eof:
         raise SplatFormatError(f"{path}: truncated gzip stream (it ends before its end marker)")
-    version, n, degree, fractional_bits = _legacy_header(body, path)
-    sizes = _stream_sizes(n, version, degree)
+    header = _legacy_header(body, path)
+    sizes = _stream_sizes(header.count, header.version, header.sh_degree)
     need = _LEGACY_HEADER.size + sum(sizes)
     if len(body) < need:
         raise SplatFormatError(
-            f"{path}: truncated: the header promises {n} splats needing {need} bytes, "
+            f"{path}: truncated: the header promises {header.count} splats needing {need} bytes, "
             f"the decompressed file holds {len(body)}"
         )
     streams, offset = [], _LEGACY_HEADER.size
     for size in sizes:
         streams.append(bytes(body[offset : offset + size]))
         offset += size
-    return version, n, degree, fractional_bits, streams
+    return header, streams
 
 
 def _check_magic_version(magic: int, version: int, path: str, legacy: bool) -> None:
@@ -191,13 +243,10 @@ def _unzstd(frame: bytes, size: int, what: str) -> bytes:
     return out
 
 
-def _read_v4(data: bytes, path: str) -> tuple[int, int, int, int, list[bytes]]:
+def _read_v4(data: bytes, path: str) -> tuple[SpzHeader, list[bytes]]:
     """Check a v4 file's header and table of contents and decompress its streams."""
-    if len(data) < _V4_HEADER.size:
-        raise SplatFormatError(f"{path}: truncated: {len(data)} bytes, an SPZ v4 header has {_V4_HEADER.size}")
-    magic, version, n, degree, fractional_bits, flags, num_streams, toc_offset = _V4_HEADER.unpack_from(data)
-    _check_magic_version(magic, version, path, legacy=False)
-    _check_header(degree, fractional_bits, path)
+    header, num_streams, toc_offset = _v4_header(data, path)
+    n, version, degree, flags = header.count, header.version, header.sh_degree, header.flags
     sizes = _stream_sizes(n, version, degree)
     present = [i for i, s in enumerate(sizes) if s]
     if num_streams != len(present):
@@ -210,7 +259,8 @@ def _read_v4(data: bytes, path: str) -> tuple[int, int, int, int, list[bytes]]:
             f"{path}: table of contents at {toc_offset}..{toc_end} lies outside the {len(data)}-byte file"
         )
     if flags & FLAG_EXTENSIONS and toc_offset > _V4_HEADER.size:
-        warnings.warn(f"{path}: skipping SPZ extension records ({toc_offset - _V4_HEADER.size} bytes)", stacklevel=3)
+        warnings.warn(f"{path}: skipping SPZ extension records ({toc_offset - _V4_HEADER.size} bytes)",
+                      DataLossWarning, stacklevel=3)
     streams = [b""] * len(sizes)
     offset = toc_end
     for k, i in enumerate(present):
@@ -226,7 +276,7 @@ def _read_v4(data: bytes, path: str) -> tuple[int, int, int, int, list[bytes]]:
         offset += compressed
     if offset != len(data):
         raise SplatFormatError(f"{path}: {len(data) - offset} bytes after the last stream")
-    return version, n, degree, fractional_bits, streams
+    return header, streams
 
 
 def _decode_positions(raw: bytes, n: int, version: int, fractional_bits: int) -> np.ndarray:
@@ -286,11 +336,12 @@ def read(
     with open(path, "rb") as f:
         data = f.read()
     if data[:2] == b"\x1f\x8b":
-        version, n, degree, fractional_bits, streams = _read_legacy(data, path)
+        header, streams = _read_legacy(data, path)
     elif len(data) >= 4 and struct.unpack_from("<I", data)[0] == MAGIC:
-        version, n, degree, fractional_bits, streams = _read_v4(data, path)
+        header, streams = _read_v4(data, path)
     else:
         raise SplatFormatError(f"{path}: not an SPZ file: it starts with {data[:8]!r}, not gzip or 'NGSP'")
+    version, n, degree, fractional_bits, _ = header
     positions, alphas, colors, scales, rotations, sh_raw = streams
 
     means = _decode_positions(positions, n, version, fractional_bits)
@@ -299,7 +350,7 @@ def read(
     quats = _decode_rotations(rotations, n, version)
     file_dim = _file_sh_dim(degree)
     if degree > 3:
-        warnings.warn(f"{path}: SH degree {degree} read up to degree 3", stacklevel=2)
+        warnings.warn(f"{path}: SH degree {degree} read up to degree 3", DataLossWarning, stacklevel=2)
     sh = np.zeros((n, num_sh_coeffs(min(degree, 3)), 3))
     sh[:, 0] = (np.frombuffer(colors, dtype=np.uint8).reshape(n, 3) / 255.0 - 0.5) / COLOR_SCALE
     stored = (np.frombuffer(sh_raw, dtype=np.uint8).reshape(n, file_dim, 3) - 128.0) / 128.0
@@ -319,16 +370,36 @@ def _to_uint8(x: np.ndarray) -> np.ndarray:
     return np.clip(_round_half_away(x), 0, 255).astype(np.uint8)
 
 
-def _encode_positions(means: np.ndarray, fractional_bits: int) -> bytes:
-    fixed = _round_half_away(means * float(1 << fractional_bits))
-    limit = (1 << 23) - 1
-    if not np.isfinite(fixed).all() or np.abs(fixed).max(initial=0) > limit:
-        raise ValueError(
-            f"positions must be finite and within +-{limit / (1 << fractional_bits):g} for SPZ with "
-            f"{fractional_bits} fractional bits (largest |coordinate|: {np.abs(means).max():g}); "
-            "write with fewer fractional_bits"
+def _most_fractional_bits(largest: float) -> int | None:
+    """The most fraction bits (0-23) with which a coordinate of magnitude ``largest`` fits the 24-bit fixed
+    point, or None if it fits with none."""
+    fitting = [b for b in range(_MAX_FRACTIONAL_BITS + 1) if _round_half_away(largest * float(1 << b)) <= _MAX_FIXED]
+    return max(fitting, default=None)
+
+
+def _fractional_bits(means: np.ndarray, requested: int | None) -> int:
+    """The fraction bits to write ``means`` with: ``requested`` once checked to fit, or for None the
+    default, lowered as far as the scene's extent requires."""
+    largest = float(np.abs(means).max(initial=0.0))
+    most = _most_fractional_bits(largest)
+    if most is None:
+        raise FormatRangeError(
+            f"the largest |coordinate| is {largest:,.6g}, beyond SPZ's 24-bit fixed-point range "
+            f"(+-{_MAX_FIXED:,} with 0 fractional bits)"
         )
-    fixed = fixed.astype(np.int64) & 0xFFFFFF
+    if requested is None:
+        return min(DEFAULT_FRACTIONAL_BITS, most)
+    if requested > most:
+        raise FormatRangeError(
+            f"the largest |coordinate| is {largest:,.6g}, beyond the +-{1 << (23 - requested):,} that SPZ holds "
+            f"with {requested} fractional bits; at most {most} fit (or let the writer choose)"
+        )
+    return requested
+
+
+def _encode_positions(means: np.ndarray, fractional_bits: int) -> bytes:
+    """24-bit fixed-point positions; every coordinate must fit (see :func:`_fractional_bits`)."""
+    fixed = _round_half_away(means * float(1 << fractional_bits)).astype(np.int64) & 0xFFFFFF
     b = np.stack([fixed & 0xFF, (fixed >> 8) & 0xFF, fixed >> 16], axis=-1)
     return b.astype(np.uint8).tobytes()
 
@@ -365,7 +436,7 @@ def write(
     path: str | os.PathLike,
     frame: str = "rdf",
     version: int = LATEST_VERSION,
-    fractional_bits: int = 12,
+    fractional_bits: int | None = None,
     antialiased: bool = False,
     sh1_bits: int = 5,
     sh_rest_bits: int = 4,
@@ -378,25 +449,36 @@ def write(
         frame: ``"rdf"`` converts our frame to SPZ's RUB (the specification); ``"as_stored"`` writes the
             coordinates unchanged (splat-transform 3.7).
         version: 4 (zstd streams, default), 3 (gzip, smallest-three rotations) or 2 (gzip, 3-byte rotations).
-        fractional_bits: fraction bits of the 24-bit fixed-point positions (12: 1/4096 steps, |x| < 2048).
+        fractional_bits: fraction bits b of the 24-bit fixed-point positions: steps of 2^-b units within
+            +-2^(23-b); the header records b and readers (ours, the reference, splat-transform 3.7) honour it.
+            None (the default) chooses 12, the reference writer's default (1/4096 steps within +-2048), or for
+            a scene reaching further the most bits at which every position fits. More than 12 bits fit
+            smaller scenes but are not chosen: on the shared scenes (biker, fruit_drops, tile_lod1, all
+            within +-4 units) 21 bits made files 14-24% larger to cut the position error from 7e-5 units rms
+            (already ~2% of the median splat size, below the 1/16 log-step quantisation of the scales) to
+            2e-7; keeping 12 also leaves existing outputs byte-identical.
         antialiased: set the header's antialiased flag (the splats were trained with antialiasing).
         sh1_bits, sh_rest_bits: significant bits (1-8) kept of the 8-bit SH of band 1 and of bands 2-3.
 
     Raises:
-        ValueError: a bad option, or positions outside the fixed-point range.
+        SplatValidationError: the splats hold NaN, Inf outside opacity, or zero-length quaternions.
+        FormatRangeError: positions beyond the fixed-point range of ``fractional_bits`` (or, if None, of 0).
+        ValueError: a bad option.
     """
     _check_frame(frame)
     if version not in (2, 3, 4):
         raise ValueError(f"SPZ version {version} cannot be written; use 2, 3 or 4")
-    if not 0 <= fractional_bits <= _MAX_FRACTIONAL_BITS:
+    if fractional_bits is not None and not 0 <= fractional_bits <= _MAX_FRACTIONAL_BITS:
         raise ValueError(f"fractional_bits must be in 0..{_MAX_FRACTIONAL_BITS}, got {fractional_bits}")
     if not (1 <= sh1_bits <= 8 and 1 <= sh_rest_bits <= 8):
         raise ValueError(f"SH bits must be in 1..8, got sh1_bits={sh1_bits}, sh_rest_bits={sh_rest_bits}")
-    arrays = {k: v.astype(np.float64) for k, v in splats.numpy().items()}
+    s = checked_for_writing(splats)
+    arrays = {k: v.astype(np.float64) for k, v in s.numpy().items()}
     means, quats, sh = arrays["means"], arrays["quats"], arrays["sh"]
     if frame == "rdf":
         means, quats, sh = flip_frame(means, quats, sh)
-    n, degree = len(splats), splats.sh_degree
+    n, degree = len(s), s.sh_degree
+    fractional_bits = _fractional_bits(means, fractional_bits)
 
     with np.errstate(over="ignore"):
         alpha = 1.0 / (1.0 + np.exp(-arrays["opacity_logits"]))
@@ -427,4 +509,5 @@ def write(
         f.write(payload)
 
 
-__all__ = ["FRAMES", "SH_FLIP_SIGNS", "flip_frame", "read", "write"]
+__all__ = ["DEFAULT_FRACTIONAL_BITS", "FRAMES", "SH_FLIP_SIGNS", "SpzHeader", "flip_frame", "read", "read_header",
+           "write"]
