@@ -5,6 +5,6 @@ Formats: ``ply`` (graphdeco-inria), ``compressed_ply`` (SuperSplat / PlayCanvas)
 ``splat`` (antimatter15).
 """
 
-from .dispatch import FORMATS, detect_format, format_from_name, load, save
+from .dispatch import FORMATS, FileInfo, detect_format, file_info, format_from_name, load, save
 
-__all__ = ["FORMATS", "load", "save", "detect_format", "format_from_name"]
+__all__ = ["FORMATS", "FileInfo", "load", "save", "detect_format", "file_info", "format_from_name"]
