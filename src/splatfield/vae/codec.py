@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import hashlib
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -13,6 +14,7 @@ import torch
 from torch import Tensor
 
 from .._atomic import atomic_write
+from ..errors import LatentsFormatError, LatentsModelError
 from ..splats import Splats
 from .model_file import resolve_model_file
 from .models import SFVAE, ParamVAE, count_parameters
@@ -72,12 +74,59 @@ class Latents:
 
     @classmethod
     def load(cls, path: str | Path) -> Latents:
-        with np.load(path, allow_pickle=False) as d:
-            return cls(torch.from_numpy(d["centers"]), torch.from_numpy(d["log_size"]), torch.from_numpy(d["z"]),
-                       int(d["sh_degree"]), str(d["model_id"]))
+        """Read latents written by :meth:`save`.
+
+        Raises:
+            LatentsFormatError: the file is not an .npz archive, or lacks an array or holds one of the wrong
+                shape or type (the message names the file and each problem).
+        """
+        with open(path, "rb") as f:  # a missing or unreadable file raises the OS's own error
+            if not zipfile.is_zipfile(f):
+                raise LatentsFormatError(f"{path}: not a latents file (an .npz archive as `splatfield encode` "
+                                         "writes)")
+            f.seek(0)  # is_zipfile leaves the file positioned at its end record
+            try:
+                with np.load(f, allow_pickle=False) as archive:
+                    arrays = {name: archive[name] for name in _LATENT_ARRAYS if name in archive.files}
+            except (ValueError, OSError, EOFError, zipfile.BadZipFile) as e:
+                raise LatentsFormatError(f"{path}: cannot read the latents archive: {e}") from None
+        problems = _latent_array_problems(arrays)
+        if problems:
+            raise LatentsFormatError(f"{path}: not a valid latents file: {'; '.join(problems)}")
+        return cls(torch.from_numpy(arrays["centers"]), torch.from_numpy(arrays["log_size"]),
+                   torch.from_numpy(arrays["z"]), int(arrays["sh_degree"]), str(arrays["model_id"]))
 
     def __getitem__(self, index: slice) -> Latents:
         return Latents(self.centers[index], self.log_size[index], self.z[index], self.sh_degree, self.model_id)
+
+
+# name -> (numpy kinds, dimensions) of each array of a latents file
+_LATENT_ARRAYS = {"centers": ("f", 2), "log_size": ("f", 1), "z": ("f", 2), "sh_degree": ("iu", 0),
+                  "model_id": ("U", 0)}
+
+
+def _latent_array_problems(arrays: dict[str, np.ndarray]) -> list[str]:
+    """What is wrong with the arrays read from a latents file (empty if nothing)."""
+    missing = [name for name in _LATENT_ARRAYS if name not in arrays]
+    problems = [f"missing arrays {', '.join(missing)}"] if missing else []
+    for name, a in arrays.items():
+        kinds, ndim = _LATENT_ARRAYS[name]
+        if a.dtype.kind not in kinds or a.ndim != ndim:
+            want = {"f": "float", "iu": "integer", "U": "string"}[kinds]
+            problems.append(f"{name} is a {a.ndim}-d {a.dtype} array, expected a {ndim}-d {want} one")
+    if problems:
+        return problems
+    n = len(arrays["z"])
+    if arrays["centers"].shape != (n, 3) or arrays["log_size"].shape != (n,) or arrays["z"].shape[1] < 1:
+        problems.append(f"shapes centers {arrays['centers'].shape}, log_size {arrays['log_size'].shape}, "
+                        f"z {arrays['z'].shape} do not agree (expected (N, 3), (N,), (N, D))")
+    if not 0 <= int(arrays["sh_degree"]) <= 3:
+        problems.append(f"sh_degree is {int(arrays['sh_degree'])}, expected 0-3")
+    for name in ("centers", "log_size", "z"):
+        bad = int((~np.isfinite(arrays[name])).sum())
+        if bad:
+            problems.append(f"{name} holds {bad} NaN/Inf values")
+    return problems
 
 
 class VAECodec:
@@ -173,8 +222,11 @@ class VAECodec:
         from ..field import Field, invert
 
         if latents.model_id != self.model_id:
-            raise ValueError(f"latents were written by model {latents.model_id!r}, this codec is "
-                             f"{self.model_id!r}: decode them with the model that encoded them")
+            raise LatentsModelError(f"latents were written by model {latents.model_id!r}, this codec is "
+                                    f"{self.model_id!r}: decode them with the model that encoded them")
+        if latents.z.shape[1] != self.latent_dim:
+            raise LatentsModelError(f"latents have dimension {latents.z.shape[1]}, model {self.model_id!r} "
+                                    f"decodes dimension {self.latent_dim}")
         parts = []
         for sl in self._chunks(len(latents), progress):
             lat = latents[sl]
