@@ -45,6 +45,8 @@ def orbit_cameras(
     """
     if n < 1:
         raise ValueError(f"need at least one view, got {n}")
+    if width < 1 or height < 1:
+        raise ValueError(f"image size must be at least 1x1 pixels, got {width}x{height}")
     means = splats.means if hasattr(splats, "means") else splats
     if len(means) == 0:  # an empty scene is valid: frame the unit sphere about the origin
         center, radius = np.zeros(3), 1.0

@@ -19,7 +19,9 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     rich_markup_mode="rich",
 )
-console = Console(stderr=True)
+# Messages print verbatim (no markup: file names may hold brackets) and each on one line however long (soft
+# wrap), so that logs and tests see every message whole.
+console = Console(stderr=True, soft_wrap=True, markup=False)
 
 
 class SpzFrame(str, Enum):
@@ -50,17 +52,33 @@ def _progress() -> Progress:
     )
 
 
-def _format_options(path: Path, spz_frame: SpzFrame) -> dict[str, Any]:
-    from ..io import detect_format, format_from_name
-
-    fmt = detect_format(path) if path.exists() else format_from_name(path)
-    return {"frame": spz_frame.value} if fmt == "spz" else {}
-
-
 def _load(path: Path, spz_frame: SpzFrame = SpzFrame.rdf):
     from .. import load
+    from ..io import detect_format
 
-    return load(path, **_format_options(path, spz_frame))
+    fmt = detect_format(path) if path.exists() else None  # a missing file is left to `load`, which names it
+    return load(path, **({"frame": spz_frame.value} if fmt == "spz" else {}))
+
+
+def _check_destination(dst: Path) -> str:
+    """The format of output file ``dst``, once checked that it can be written (a known extension, an existing
+    folder): commands check before they do their work, so that a wrong path fails at once."""
+    from ..io.dispatch import output_format
+
+    fmt = output_format(dst)
+    if not dst.parent.is_dir():
+        raise FileNotFoundError(f"cannot write {dst}: folder {dst.parent} does not exist")
+    return fmt
+
+
+def _save(splats, dst: Path, spz_frame: SpzFrame = SpzFrame.rdf, **spz_options: Any) -> str:
+    """Write ``splats`` to ``dst`` (format from its name); a description of what the file now holds."""
+    from .. import save
+    from ..io import file_info
+
+    fmt = _check_destination(dst)
+    save(splats, dst, **({"frame": spz_frame.value, **spz_options} if fmt == "spz" else {}))
+    return str(file_info(dst, fmt))
 
 
 def _cameras(splats, cameras: Path | None, views: int, width: int, height: int):
@@ -77,6 +95,8 @@ def _background(text: str) -> tuple[float, float, float]:
         vals = tuple(float(v) for v in text.split(","))
     except ValueError:
         vals = ()
-    if len(vals) != 3:
-        raise typer.BadParameter(f"background must be three comma-separated numbers such as 0,0,0; got {text!r}")
+    # `not 0 <= v <= 1` is also true for NaN
+    if len(vals) != 3 or any(not 0 <= v <= 1 for v in vals):
+        raise typer.BadParameter(f"background must be three comma-separated numbers in [0, 1] such as 0,0,0; "
+                                 f"got {text!r}")
     return vals  # type: ignore[return-value]

@@ -9,7 +9,17 @@ from typing import Annotated
 
 import typer
 
-from ._app import CamerasOption, SpzFrame, SpzFrameOption, _cameras, _format_options, _load, _progress, console
+from ._app import (
+    CamerasOption,
+    SpzFrame,
+    SpzFrameOption,
+    _cameras,
+    _check_destination,
+    _load,
+    _progress,
+    _save,
+    console,
+)
 from .vae import vae_app
 
 SfvaeOption = Annotated[str | None, typer.Option(
@@ -268,12 +278,12 @@ def sample_cmd(
 
     Example: [bold]splatfield vae sample 64 samples.ply --model sfvae-sh0 --seed 1[/bold]
     """
-    from .. import save, vae
+    from .. import vae
     from ..vae.latent_space import generate
 
     if n < 1:
         raise typer.BadParameter(f"N must be positive, got {n}")
+    _check_destination(out)
     pos = _read_centers(centers, spz_frame) if centers is not None else None
     splats = generate(vae.load(model), n, seed, pos, log_size, spacing)
-    save(splats, out, **_format_options(out, spz_frame))
-    console.print(f"wrote {out} ({len(splats):,} generated splats)")
+    console.print(f"wrote {out}: {_save(splats, out, spz_frame)} (generated)")

@@ -16,9 +16,10 @@ from ._app import (
     SpzFrameOption,
     _background,
     _cameras,
-    _format_options,
+    _check_destination,
     _load,
     _progress,
+    _save,
     app,
     console,
 )
@@ -66,20 +67,26 @@ def convert(
     dst: Annotated[Path, typer.Argument(help="Output file; the format comes from its extension.")],
     sh_degree: Annotated[int | None, typer.Option(help="Truncate or zero-pad SH to this degree (0-3).")] = None,
     spz_frame: SpzFrameOption = SpzFrame.rdf,
+    spz_fractional_bits: Annotated[int | None, typer.Option(
+        "--spz-fractional-bits", min=0, max=23,
+        help="Fraction bits of .spz positions (24-bit fixed point: steps of 2^-N within +-2^(23-N)); default 12, "
+        "or fewer for scenes reaching beyond +-2048.")] = None,
 ) -> None:
     """Convert between splat formats (.ply, .compressed.ply, .spz, .splat).
 
+    The summary line describes what the output file holds (a .splat file, for one, keeps SH degree 0 only).
+
     Example: [bold]splatfield convert scene.ply scene.spz --sh-degree 2[/bold]
     """
-    from .. import save
-
+    if sh_degree is not None and not 0 <= sh_degree <= 3:
+        raise typer.BadParameter(f"--sh-degree must be 0..3, got {sh_degree}")
+    if _check_destination(dst) != "spz" and spz_fractional_bits is not None:
+        raise typer.BadParameter(f"--spz-fractional-bits applies to .spz output, not {dst.name}")
     splats = _load(src, spz_frame)
     if sh_degree is not None:
-        if not 0 <= sh_degree <= 3:
-            raise typer.BadParameter(f"--sh-degree must be 0..3, got {sh_degree}")
         splats = splats.with_sh_degree(sh_degree)
-    save(splats, dst, **_format_options(dst, spz_frame))
-    console.print(f"wrote {dst} ({len(splats):,} splats, SH degree {splats.sh_degree})")
+    options = {} if spz_fractional_bits is None else {"fractional_bits": spz_fractional_bits}
+    console.print(f"wrote {dst}: {_save(splats, dst, spz_frame, **options)}")
 
 
 @app.command()
@@ -166,12 +173,10 @@ def example(
 
     Example: [bold]splatfield example demo.ply[/bold]
     """
-    from .. import save
     from ..example import example_scene
 
     if not 0 <= sh_degree <= 3:
         raise typer.BadParameter(f"--sh-degree must be 0..3, got {sh_degree}")
     out.parent.mkdir(parents=True, exist_ok=True)
     splats = example_scene(sh_degree, seed)
-    save(splats, out)
-    console.print(f"wrote {out} ({len(splats):,} splats, SH degree {sh_degree})")
+    console.print(f"wrote {out}: {_save(splats, out)}")

@@ -9,7 +9,7 @@ from typing import Annotated
 
 import typer
 
-from ._app import CamerasOption, SpzFrame, SpzFrameOption, _format_options, _load, _progress, app, console
+from ._app import CamerasOption, SpzFrame, SpzFrameOption, _check_destination, _load, _progress, _save, app, console
 
 vae_app = typer.Typer(help="Train and evaluate Gaussian-embedding models (SF-VAE and the parametric baseline).",
                       no_args_is_help=True)
@@ -86,14 +86,14 @@ def decode(
 
     Example: [bold]splatfield decode scene.latents.npz decoded.ply[/bold]
     """
-    from .. import save, vae
+    from .. import vae
 
+    _check_destination(dst)
     latents = vae.Latents.load(src)
     name = model or latents.model_id.split("@")[0]
     codec = vae.load(name, precision=precision.value)
     splats = _with_progress("decoding", codec.decode, latents)
-    save(splats, dst, **_format_options(dst, spz_frame))
-    console.print(f"wrote {dst} ({len(splats):,} splats)")
+    console.print(f"wrote {dst}: {_save(splats, dst, spz_frame)}")
 
 
 @app.command()
@@ -108,13 +108,11 @@ def reconstruct(
 
     Example: [bold]splatfield reconstruct scene.ply recon.ply && splatfield compare scene.ply recon.ply[/bold]
     """
-    from .. import save
-
+    _check_destination(dst)
     splats = _load(src, spz_frame)
     codec = _codec(model, splats.sh_degree, precision)
     out = _with_progress("reconstructing", codec.reconstruct, splats)
-    save(out, dst, **_format_options(dst, spz_frame))
-    console.print(f"wrote {dst} ({len(out):,} splats, {codec.model_id})")
+    console.print(f"wrote {dst}: {_save(out, dst, spz_frame)} ({codec.model_id})")
 
 
 def _parse_value(text: str):
