@@ -196,3 +196,9 @@ def test_decode_latents_of_another_model_is_one_line(tmp_path, capsys):
     _one_line_failure(capsys, ["decode", str(tmp_path / "l.npz"), str(tmp_path / "o.ply"), "--model", "param-sh0"],
                       ERROR, "error: latents were written by model 'param-sh3@0123'")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["l.npz"]
+
+
+def test_a_corrupt_existing_output_is_overwritten(scenes, capsys):
+    # the output's format comes from its name: a broken file already there does not block the write
+    assert main(["convert", "good.ply", "garbage.spz"]) == 0
+    assert len(sf.load(scenes / "garbage.spz")) == 300
