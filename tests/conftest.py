@@ -23,9 +23,23 @@ def scene_path(name: str) -> Path:
     return path
 
 
+def multiview_path(name: str) -> Path:
+    """Path of a shared multi-view folder (photos + cameras); skips the calling test when it is absent."""
+    path = data_dir() / "multiview" / name
+    if not path.is_dir():
+        pytest.skip(f"shared multi-view data {name} not found at {path} (set SPLATFIELD_DATA to the data folder)")
+    return path
+
+
 @pytest.fixture
 def shared_scene():
     return scene_path
+
+
+@pytest.fixture(scope="module")
+def temple_dir() -> Path:
+    """The shared templeSparseRing folder (Middlebury), or skip."""
+    return multiview_path("templeSparseRing")
 
 
 @pytest.fixture

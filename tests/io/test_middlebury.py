@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from PIL import Image
@@ -11,17 +9,13 @@ from PIL import Image
 from splatfield.errors import CameraFormatError
 from splatfield.io.middlebury import read_middlebury_par
 
-TEMPLE = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "multiview" / "templeSparseRing"
 # the tight bounding box of the temple model, from the data set's README
 BOX = np.array([[-0.073568, 0.021728, -0.012445], [0.028855, 0.181892, 0.062736]])
 
 
 @pytest.fixture(scope="module")
-def temple_cameras():
-    par = TEMPLE / "templeSR_par.txt"
-    if not par.exists():
-        pytest.skip(f"shared data {par} not found")
-    return read_middlebury_par(par)
+def temple_cameras(temple_dir):
+    return read_middlebury_par(temple_dir / "templeSR_par.txt")
 
 
 def test_temple_ring_loads(temple_cameras):

@@ -6,7 +6,6 @@ import io
 import math
 import os
 import pickle
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,8 +15,6 @@ from scipy.ndimage import correlate, gaussian_filter
 from splatfield.errors import SplatfieldError
 from splatfield.metrics import LPIPS, LPIPSWeightsNotFound, image_metrics, lpips, psnr, ssim
 from splatfield.metrics.perceptual import default_weights_path, load_numpy_pickle
-
-TEMPLE = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "multiview" / "templeSparseRing"
 
 
 @pytest.fixture(autouse=True, scope="module")
@@ -127,13 +124,10 @@ def test_ssim_batch_equals_per_image():
 
 # ---------------------------------------------------------------------- LPIPS
 @pytest.fixture(scope="module")
-def temple() -> torch.Tensor:
+def temple(temple_dir) -> torch.Tensor:
     from PIL import Image
 
-    path = TEMPLE / "templeSR0001.png"
-    if not path.exists():
-        pytest.skip(f"shared image {path} not found")
-    img = np.asarray(Image.open(path).convert("RGB"), dtype=np.float32) / 255
+    img = np.asarray(Image.open(temple_dir / "templeSR0001.png").convert("RGB"), dtype=np.float32) / 255
     return torch.from_numpy(img[100:356, 150:470].copy())  # 256x320 crop of the temple: fast enough
 
 
