@@ -157,7 +157,7 @@ def test_bad_inputs_raise_clear_errors() -> None:
     with pytest.raises(TypeError, match="Camera"):
         render(sp, "cam")  # type: ignore[arg-type]
     broken = sp.clone()
-    broken.log_scales = torch.zeros(2, 3)
+    object.__setattr__(broken, "log_scales", torch.zeros(2, 3))  # only a deliberate bypass of frozen gets here
     with pytest.raises(SplatValidationError, match="log_scales"):
         render(broken, cam)
     with pytest.raises(SplatValidationError, match="float32 or float64"):
