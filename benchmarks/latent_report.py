@@ -207,7 +207,7 @@ def markdown(results: dict, out: Path, md: Path | None) -> str:
          "Library: `splatfield.vae.latent_space` (`robustness`, `interpolate`, `smoothness`, `interpolation_study`, "
          "`kmeans`, `adjusted_rand_index`, `cluster_study`, `reparameterisations`, `uniqueness`, `generate`, "
          "`line_plot`, `morph_strip`, `false_colour`), `splatfield.vae.dataset` (`LatentDataset`, "
-         "`save_latents`) and `splatfield.io.ply` (`write(..., extra={'cluster': labels})`, `read_extra`). "
+         "`save_latents`) and `splatfield.io.ply` (`write(splats.with_extras(cluster=labels), path)`, `read_extra`). "
          "CLI: `splatfield vae robustness | interpolate | cluster | uniqueness | sample` "
          "(each with `--help` and an example).", "",
          "Reproduce: `" + r["command"] + "`", ""]

@@ -20,6 +20,11 @@ FIELD_NAMES = ("means", "quats", "log_scales", "opacity_logits", "sh")
 _ALL_FIELDS = (*FIELD_NAMES, "extras")
 
 
+def is_extras_name(name: object) -> bool:
+    """Whether ``name`` can name a ``Splats.extras`` column: an identifier other than the field names."""
+    return isinstance(name, str) and name.isidentifier() and name not in _ALL_FIELDS
+
+
 def row_index(index: Any, n: int, device: torch.device) -> Any:
     """Normalise a row selector over ``n`` rows so that indexing keeps the leading dimension.
 
@@ -314,7 +319,7 @@ class Splats:
             raise SplatValidationError(f"Splats.extras must be a mapping name -> tensor, got {type(extras).__name__}")
         n = len(self)
         for name, col in extras.items():
-            if not isinstance(name, str) or not name.isidentifier() or name in _ALL_FIELDS:
+            if not is_extras_name(name):
                 raise SplatValidationError(
                     f"Splats.extras name {name!r} must be an identifier other than {', '.join(_ALL_FIELDS)}"
                 )

@@ -7,9 +7,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 from PIL import Image
 
+import splatfield as sf
 from splatfield.cli import main
+from splatfield.example import random_splats
+from splatfield.io.ply import read_extra
 
 
 @pytest.fixture(scope="module")
@@ -103,3 +107,26 @@ def test_every_command_help_has_an_example(capsys):
         capsys.readouterr()
         assert main([cmd, "--help"]) == 0
         assert "Example:" in capsys.readouterr().out
+
+
+def test_convert_ply_to_ply_keeps_extra_columns(shared_scene, tmp_path):
+    src = shared_scene("fruit_drops_sh3.ply")  # SuperSplat's float vertex property `transform`
+    dst = tmp_path / "out.ply"
+    assert main(["convert", str(src), str(dst)]) == 0
+    np.testing.assert_array_equal(read_extra(dst)["transform"], read_extra(src)["transform"])
+    assert dst.read_bytes() == src.read_bytes()  # graphdeco's layout plus `transform`: rewritten as it was
+
+
+@pytest.mark.parametrize(("ext", "fmt"), [(".spz", "SPZ"), (".splat", ".splat"),
+                                          (".compressed.ply", "compressed PLY")])
+def test_convert_to_a_format_without_extras_warns_in_one_line(tmp_path, capsys, ext, fmt):
+    src, dst = tmp_path / "labelled.ply", tmp_path / f"out{ext}"
+    s = random_splats(50, 0, seed=1)
+    sf.save(s.with_extras(label=torch.arange(50, dtype=torch.int32), lod=torch.zeros(50, dtype=torch.uint8)), src)
+    capsys.readouterr()
+    assert main(["convert", str(src), str(dst)]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert [line for line in err if "warning" in line.lower()] == [
+        f"warning: {dst}: {fmt} cannot store per-splat extras; dropped: label, lod"
+    ]
+    assert len(sf.load(dst)) == 50

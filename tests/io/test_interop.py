@@ -19,7 +19,7 @@ import torch
 import zstandard
 
 from splatfield.example import random_splats
-from splatfield.io import compressed_ply, spz
+from splatfield.io import compressed_ply, ply, spz
 from splatfield.sh import C0
 from splatfield.splats import Splats
 
@@ -162,6 +162,26 @@ def test_our_files_load_in_splat_transform(tmp_path, splat_transform, case):
         theirs["means"], theirs["quats"], theirs["sh"] = spz.flip_frame(theirs["means"], theirs["quats"],
                                                                          theirs["sh"])
     _compare(theirs, s, tol)
+
+
+def test_splat_transform_keeps_our_extra_columns(tmp_path, splat_transform):
+    s = _random(300, 3, seed=12).with_extras(
+        label=torch.arange(300, dtype=torch.int32) * 7, lod=(torch.arange(300) % 4).to(torch.uint8),
+        significance=torch.rand(300, generator=torch.Generator().manual_seed(1)),
+        weight=torch.linspace(0, 1, 300, dtype=torch.float64),
+    )
+    ply.write(s, tmp_path / "ours.ply")
+    _convert(splat_transform, tmp_path / "ours.ply", tmp_path / "st.ply")
+    theirs = ply.read(tmp_path / "st.ply")
+    _compare(theirs.numpy(), s, _CASES["ply"][3])
+    # splat-transform 3.7 stores every integer column as uint and doubles as float; the values survive.
+    assert list(theirs.extras) == ["label", "lod", "significance", "weight"]
+    assert {n: c.dtype for n, c in theirs.extras.items()} == {
+        "label": torch.uint32, "lod": torch.uint32, "significance": torch.float32, "weight": torch.float32}
+    assert torch.equal(theirs.extras["label"].long(), s.extras["label"].long())
+    assert torch.equal(theirs.extras["lod"].long(), s.extras["lod"].long())
+    assert torch.equal(theirs.extras["significance"], s.extras["significance"])
+    assert torch.equal(theirs.extras["weight"], s.extras["weight"].float())
 
 
 # ------------------------------------------------------------------ splat-transform's files, our readers

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import contextlib
 import os
+import warnings
 
 import numpy as np
 import pytest
 import torch
 
 import splatfield as sf
-from splatfield.errors import SplatFormatError, SplatValidationError
+from splatfield.errors import DataLossWarning, SplatFormatError, SplatValidationError
 from splatfield.example import random_splats
 from splatfield.io import ply
 from splatfield.io._plyheader import PLY_TYPES
@@ -174,36 +175,104 @@ def test_extra_properties_and_mixed_types(tmp_path):
     cols["label"] = -np.arange(64, dtype=np.int32)
     types = {"x": "double", "y": "double", "z": "double", "f_rest_4": "double", "red": "uchar", "label": "int"}
     write_custom(tmp_path / "mixed.ply", cols, types=types)
-    assert_same(s, ply.read(tmp_path / "mixed.ply"))
+    r = ply.read(tmp_path / "mixed.ply")
+    assert_same(s, r)
+    assert list(r.extras) == ["transform", "red", "label"]  # the normals belong to the layout: not extras
+    for name, dtype in (("transform", torch.float32), ("red", torch.uint8), ("label", torch.int32)):
+        assert r.extras[name].dtype == dtype and np.array_equal(r.extras[name].numpy(), cols[name])
 
 
-def test_write_extra_properties_round_trip(tmp_path):
-    s = random_splats(300, 2, seed=30)
-    labels = np.arange(300) % 5 - 2
-    weight = np.linspace(0, 1, 300)
+# Every PLY type, with values at the ends of its range: (PLY type, numpy dtype, torch dtype read back).
+PLY_EXTRAS = [
+    ("char", np.int8, torch.int8), ("uchar", np.uint8, torch.uint8), ("short", np.int16, torch.int16),
+    ("ushort", np.uint16, torch.uint16), ("int", np.int32, torch.int32), ("uint", np.uint32, torch.uint32),
+    ("float", np.float32, torch.float32), ("double", np.float64, torch.float64),
+]
+
+
+def _extreme_values(dtype, n: int) -> np.ndarray:
+    info = np.iinfo(dtype) if np.issubdtype(dtype, np.integer) else np.finfo(dtype)
+    values = np.linspace(0, 1, n) * float(info.max) + float(info.min) * np.linspace(1, 0, n)
+    values = values.astype(dtype)
+    values[:2] = [info.min, info.max]
+    if np.issubdtype(dtype, np.floating):
+        values[2:5] = [np.nan, np.inf, info.tiny]  # extras are stored as they are, NaN included
+    return values
+
+
+@pytest.mark.parametrize("fmt", ["binary_little_endian", "binary_big_endian", "ascii"])
+def test_extras_read_in_their_type(tmp_path, fmt):
+    s = random_splats(40, 2, seed=34)
+    extra = {f"e_{t}": _extreme_values(np_type, 40) for t, np_type, _ in PLY_EXTRAS}
+    write_custom(tmp_path / "x.ply", {**columns_of(s), **extra}, fmt=fmt,
+                 types={f"e_{t}": t for t, _, _ in PLY_EXTRAS})
+    r = ply.read(tmp_path / "x.ply", dtype=torch.float64)
+    assert r.dtype == torch.float64 and list(r.extras) == list(extra)
+    for t, _, torch_dtype in PLY_EXTRAS:
+        got = r.extras[f"e_{t}"]
+        assert got.dtype == torch_dtype, t
+        np.testing.assert_array_equal(got.numpy(), extra[f"e_{t}"], err_msg=t)
+
+
+def test_extras_round_trip_byte_identical(tmp_path):
+    n = 300
+    g = torch.Generator().manual_seed(35)
+    columns = {
+        "label": torch.arange(n) % 7 - 3,  # int64: written as int, read back as int32
+        "lod": torch.randint(0, 4, (n,), dtype=torch.uint8, generator=g),
+        "weight": torch.rand(n, dtype=torch.float64, generator=g),
+        "significance": torch.rand(n, generator=g),
+        "keep": torch.arange(n) % 3 == 0,  # bool: written as uchar 0 / 1
+        "segment": torch.arange(n, dtype=torch.int16) - 150,
+        "normal": torch.randn(n, 3, generator=g),  # (N, 3): normal_0 normal_1 normal_2
+    }
+    s = random_splats(n, 3, seed=35).with_extras(**columns)
+    a, b = tmp_path / "a.ply", tmp_path / "b.ply"
+    ply.write(s, a)
+    header = a.read_bytes()[:4000].split(b"end_header\n")[0].decode().splitlines()
+    assert header[-9:] == ["property int label", "property uchar lod", "property double weight",
+                           "property float significance", "property uchar keep", "property short segment",
+                           "property float normal_0", "property float normal_1", "property float normal_2"]
+    r = ply.read(a)
+    assert_same(s, r)
+    expected = {**columns, "label": columns["label"].int(), "keep": columns["keep"].to(torch.uint8)}
+    del expected["normal"]
+    expected.update({f"normal_{j}": columns["normal"][:, j] for j in range(3)})
+    assert list(r.extras) == list(expected)
+    for name, col in expected.items():
+        assert r.extras[name].dtype == col.dtype and torch.equal(r.extras[name], col), name
+    ply.write(r, b)
+    assert a.read_bytes() == b.read_bytes()
+    plain = tmp_path / "plain.ply"
+    ply.write(s.without_extras(), plain)
+    record = 4 + 1 + 8 + 4 + 1 + 2 + 3 * 4  # packed, in the columns' own types
+    assert a.stat().st_size == plain.stat().st_size + len("".join(h + "\n" for h in header[-9:])) + n * record
+    assert ply.read(plain).extras == {}
+
+
+def test_extras_across_blocks(tmp_path, monkeypatch):
+    monkeypatch.setattr(ply, "_WHOLE_READ_BYTES", 0)  # the prefetching reader, several blocks
+    monkeypatch.setattr(ply, "_BLOCK_BYTES", 2048)
+    s = random_splats(1001, 3, seed=31).with_extras(id=torch.arange(1001, dtype=torch.int32) * 1000003,
+                                                     w=torch.linspace(0, 1, 1001, dtype=torch.float64))
+    ply.write(s, tmp_path / "a.ply")
+    assert ply.read(tmp_path / "a.ply") == s
+    assert np.array_equal(ply.read_extra(tmp_path / "a.ply")["id"], np.arange(1001) * 1000003)
+
+
+def test_read_extra(tmp_path):
+    s = random_splats(30, 1, seed=30).with_extras(cluster=torch.arange(30, dtype=torch.int32) % 5,
+                                                   weight=torch.linspace(0, 1, 30))
     path = tmp_path / "labelled.ply"
-    ply.write(s, path, extra={"cluster": torch.as_tensor(labels), "weight": weight})
-    assert_same(s, ply.read(path))
+    ply.write(s, path)
     extra = ply.read_extra(path)
-    assert list(extra) == ["cluster", "weight"]
-    assert extra["cluster"].dtype == np.int32 and np.array_equal(extra["cluster"], labels)
-    np.testing.assert_array_equal(extra["weight"], weight.astype(np.float32))
+    assert list(extra) == ["cluster", "weight"] and extra["cluster"].dtype == np.int32
+    np.testing.assert_array_equal(extra["weight"], s.extras["weight"].numpy())
     assert ply.read_extra(path, ["weight"]).keys() == {"weight"}
     with pytest.raises(SplatFormatError, match="'segment'"):
         ply.read_extra(path, ["segment"])
-    plain = tmp_path / "plain.ply"
-    ply.write(s, plain)
-    assert ply.read_extra(plain) == {}
-    header_lines = len("property int cluster\n") + len("property float weight\n")
-    assert path.stat().st_size == plain.stat().st_size + header_lines + 300 * 8
-
-
-def test_write_extra_spans_blocks(tmp_path, monkeypatch):
-    monkeypatch.setattr(ply, "_BLOCK_BYTES", 2048)
-    s = random_splats(1001, 3, seed=31)
-    ply.write(s, tmp_path / "a.ply", extra={"id": np.arange(1001)})
-    assert_same(s, ply.read(tmp_path / "a.ply"))
-    assert np.array_equal(ply.read_extra(tmp_path / "a.ply")["id"], np.arange(1001))
+    ply.write(s.without_extras(), tmp_path / "plain.ply")
+    assert ply.read_extra(tmp_path / "plain.ply") == {}
 
 
 @pytest.mark.parametrize("fmt", ["binary_big_endian", "ascii"])
@@ -216,17 +285,37 @@ def test_read_extra_other_encodings(tmp_path, fmt):
     assert extra["red"].dtype == np.uint8 and np.array_equal(extra["label"], np.arange(20))
 
 
-@pytest.mark.parametrize(("extra", "match"), [
-    ({"x": np.zeros(4)}, "identifier not among"),
-    ({"bad name": np.zeros(4)}, "identifier"),
-    ({"label": np.zeros(3)}, r"shape \(4,\)"),
-    ({"label": np.array(["a", "b", "c", "d"])}, "numeric"),
-    ({"label": np.full(4, 2**40)}, "int32 range"),
+def test_properties_that_cannot_be_extras_are_dropped_with_a_warning(tmp_path):
+    s = random_splats(5, 0, seed=36)
+    cols = {**columns_of(s), "my-label": np.ones(5, np.float32), "sh": np.ones(5, np.float32),
+            "ok": np.ones(5, np.float32)}
+    write_custom(tmp_path / "x.ply", cols)
+    with pytest.warns(UserWarning, match="vertex properties my-label, sh dropped"):
+        r = ply.read(tmp_path / "x.ply")
+    assert list(r.extras) == ["ok"]
+
+
+@pytest.mark.parametrize(("extras", "match"), [
+    ({"scale": torch.zeros(4, 3)}, r"extras\['scale'\] would be written as vertex property 'scale_0', which graphdeco"),
+    ({"nx": torch.zeros(4)}, "property 'nx', which graphdeco's layout uses"),
+    ({"a": torch.zeros(4, 2), "a_1": torch.zeros(4)}, "'a_1', which another extras column uses"),
+    ({"label": torch.full((4,), 2**40)}, "outside the int32 range; PLY has no 64-bit integers"),
+    ({"phase": torch.zeros(4, dtype=torch.complex64)}, "dtype torch.complex64, which no PLY type holds"),
+    ({"empty": torch.zeros(4, 0)}, r"shape \(4, 0\): no values"),
 ])
-def test_write_extra_rejects_bad_columns(tmp_path, extra, match):
-    with pytest.raises(ValueError, match=match):
-        ply.write(random_splats(4, 0, seed=33), tmp_path / "bad.ply", extra=extra)
+def test_write_rejects_extras_it_cannot_store(tmp_path, extras, match):
+    with pytest.raises(SplatValidationError, match=match):
+        ply.write(random_splats(4, 0, seed=33).with_extras(**extras), tmp_path / "bad.ply")
     assert not (tmp_path / "bad.ply").exists()
+
+
+def test_half_precision_extras_are_written_as_float(tmp_path):
+    s = random_splats(6, 0, seed=37).with_extras(h=torch.linspace(0, 1, 6, dtype=torch.float16),
+                                                  b=torch.linspace(0, 1, 6, dtype=torch.bfloat16))
+    ply.write(s, tmp_path / "h.ply")
+    r = ply.read(tmp_path / "h.ply")
+    assert r.extras["h"].dtype == torch.float32 and torch.equal(r.extras["h"], s.extras["h"].float())
+    assert torch.equal(r.extras["b"], s.extras["b"].float())
 
 
 def test_integer_typed_values_convert(tmp_path):
@@ -290,6 +379,33 @@ def test_real_scenes_match_gsply(shared_scene, name):
     np.testing.assert_array_equal(s.opacity_logits.numpy(), g.opacities)
     np.testing.assert_array_equal(s.sh[:, 0].numpy(), g.sh0)
     np.testing.assert_array_equal(s.sh[:, 1:].numpy(), g.shN)
+
+
+def test_fruit_drops_transform_column_survives_load_and_save(shared_scene, tmp_path):
+    path = shared_scene("fruit_drops_sh3.ply")
+    s = sf.load(path)
+    assert list(s.extras) == ["transform"] and s.extras["transform"].dtype == torch.float32
+    np.testing.assert_array_equal(s.extras["transform"].numpy(), ply.read_extra(path)["transform"])
+    sf.save(s, tmp_path / "a.ply")
+    # the file is graphdeco's layout (zero normals) plus `transform`, so our rewrite is the file itself
+    assert (tmp_path / "a.ply").read_bytes() == path.read_bytes()
+    sf.save(sf.load(tmp_path / "a.ply"), tmp_path / "b.ply")
+    assert (tmp_path / "b.ply").read_bytes() == path.read_bytes()
+
+
+def test_gsply_reads_our_file_with_float_extras(tmp_path):
+    gsply = pytest.importorskip("gsply")
+    # gsply 0.4.6 parses only `property float` lines, so non-float properties (ours or anyone's) shift its
+    # records; float columns such as SuperSplat's `transform` it reads past (it keeps no extras).
+    s = random_splats(200, 3, seed=38).with_extras(transform=torch.rand(200), significance=torch.rand(200))
+    ply.write(s, tmp_path / "x.ply")
+    g = gsply.plyread(str(tmp_path / "x.ply"))
+    np.testing.assert_array_equal(g.means, s.means.numpy())
+    np.testing.assert_array_equal(g.quats, s.quats.numpy())
+    np.testing.assert_array_equal(g.scales, s.log_scales.numpy())
+    np.testing.assert_array_equal(g.opacities, s.opacity_logits.numpy())
+    np.testing.assert_array_equal(g.sh0, s.sh[:, 0].numpy())
+    np.testing.assert_array_equal(g.shN, s.sh[:, 1:].numpy())
 
 
 def test_real_scene_rewrites_identically(shared_scene, tmp_path):
@@ -451,3 +567,18 @@ def test_failure_mid_write_leaves_existing_file(tmp_path, monkeypatch):
         ply.write(random_splats(500, 3, seed=24), path)
     assert path.read_bytes() == before
     assert os.listdir(tmp_path) == ["v.ply"]
+
+
+# ---------------------------------------------------------------------------------------------- extras elsewhere
+@pytest.mark.parametrize(("ext", "fmt"), [(".spz", "SPZ"), (".splat", ".splat"), (".compressed.ply", "compressed PLY")])
+def test_formats_without_extras_drop_them_with_one_warning(tmp_path, ext, fmt):
+    s = random_splats(20, 0, seed=39).with_extras(label=torch.arange(20), mask=torch.ones(20, dtype=torch.bool))
+    path = tmp_path / f"a{ext}"
+    with pytest.warns(DataLossWarning) as record:
+        sf.save(s, path)
+    assert [str(w.message) for w in record] == [f"{path}: {fmt} cannot store per-splat extras; dropped: label, mask"]
+    assert record[0].filename.endswith("dispatch.py")  # the warning points at the writer's caller
+    assert sf.load(path).extras == {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sf.save(s.without_extras(), tmp_path / f"b{ext}")  # nothing to drop, no warning

@@ -1,9 +1,13 @@
-"""The check every writer makes before it writes a byte."""
+"""What every writer does before it writes a byte: check the splats, and say what its format drops."""
 
 from __future__ import annotations
 
+import os
+import warnings
+
 import torch
 
+from ..errors import DataLossWarning
 from ..splats import Splats
 
 
@@ -22,3 +26,14 @@ def checked_for_writing(splats: Splats, sh_degree: int | None = None) -> Splats:
     if sh_degree is not None:
         s = s.with_sh_degree(sh_degree)
     return s.validate()
+
+
+def warn_extras_dropped(splats: Splats, path: str | os.PathLike, format_name: str) -> None:
+    """One :class:`DataLossWarning` naming every ``splats.extras`` column, for a format that cannot store them.
+
+    Only graphdeco PLY stores extras; the other writers call this, so each write warns once.
+    """
+    if splats.extras:
+        # stacklevel 3: the warning points at whoever called the writer, not at the writer
+        warnings.warn(f"{os.fspath(path)}: {format_name} cannot store per-splat extras; dropped: "
+                      f"{', '.join(splats.extras)}", DataLossWarning, stacklevel=3)

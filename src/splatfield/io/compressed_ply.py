@@ -37,7 +37,7 @@ from ..errors import SplatFormatError
 from ..sh import C0, num_sh_coeffs
 from ..splats import Splats
 from ._plyheader import PlyHeader, read_header
-from ._writing import checked_for_writing
+from ._writing import checked_for_writing, warn_extras_dropped
 
 CHUNK_SIZE = 256
 
@@ -314,6 +314,7 @@ def write(splats: Splats, path: str | os.PathLike, morton: bool = True) -> None:
             (checked before anything is written).
     """
     s = checked_for_writing(splats)
+    warn_extras_dropped(s, path, "compressed PLY")
     arrays = {k: v.astype(np.float64) for k, v in s.numpy().items()}
     n = len(s)
     order = morton_order(arrays["means"]) if morton else np.arange(n)

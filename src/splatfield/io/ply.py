@@ -1,21 +1,30 @@
 """graphdeco-inria Gaussian-splatting PLY: one ``vertex`` element with position, SH, opacity, scale, rotation.
 
 Reading goes by property name, so other writers' orders (splat-transform: ``x y z rot_* scale_* opacity
-f_dc_*``, no normals), extra properties (SuperSplat's ``transform``) and other numeric types (``double``,
-integers) load too; ASCII, binary little- and big-endian bodies are read. The SH degree (0-3) follows from the
-number of ``f_rest_*`` properties, which are channel-major: the first K-1 are red, then green, then blue.
-``opacity`` is a logit, ``scale_*`` natural logs, ``rot_0..3`` the quaternion (w, x, y, z).
+f_dc_*``, no normals) and other numeric types (``double``, integers) load too; ASCII, binary little- and
+big-endian bodies are read. The SH degree (0-3) follows from the number of ``f_rest_*`` properties, which are
+channel-major: the first K-1 are red, then green, then blue. ``opacity`` is a logit, ``scale_*`` natural
+logs, ``rot_0..3`` the quaternion (w, x, y, z). The normals ``nx ny nz`` belong to the layout and are
+dropped. Every other vertex property (SuperSplat's ``transform``, labels, colours) becomes a
+``Splats.extras`` column of the same type: char, uchar, short, ushort, int, uint, float, double read as
+torch int8, uint8, int16, uint16, int32, uint32, float32, float64 (torch's uint16 / uint32 index,
+concatenate and compare, but need ``.long()`` before arithmetic).
 
 Writing produces exactly the layout of graphdeco-inria's ``save_ply`` (float32, binary little-endian,
-``x y z nx ny nz f_dc_* f_rest_* opacity scale_* rot_*``, zero normals), so write -> read -> write is
-byte-identical. An opacity of exactly 1 (logit +inf) is written as the float ``inf``.
+``x y z nx ny nz f_dc_* f_rest_* opacity scale_* rot_*``, zero normals), followed by the extras columns in
+their order, so write -> read -> write is byte-identical. An opacity of exactly 1 (logit +inf) is written
+as the float ``inf``. Extras keep their type where PLY has it (the reverse of the reading table); bool is
+written as uchar 0 / 1, float16 / bfloat16 as float, and int64 / uint64, which PLY lacks, as int when every
+value fits (else the write fails). A column of shape (N, k) is written as properties ``name_0 ..
+name_{k-1}`` (trailing dimensions flattened in row-major order) and reads back as those k (N,) columns.
 """
 
 from __future__ import annotations
 
 import os
 import threading
-from collections.abc import Mapping, Sequence
+import warnings
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 
 import numba
@@ -26,7 +35,7 @@ from numpy.lib.recfunctions import structured_to_unstructured
 from .._atomic import atomic_write
 from ..errors import SplatFormatError, SplatValidationError
 from ..sh import num_sh_coeffs
-from ..splats import Splats
+from ..splats import Splats, is_extras_name
 from ._plyheader import PlyElement, PlyHeader, read_header
 from ._writing import checked_for_writing
 
@@ -53,13 +62,28 @@ def property_names(sh_degree: int) -> list[str]:
     )
 
 
+# The layout's properties at any SH degree: every other vertex property is an extras column.
+_LAYOUT = frozenset(property_names(3))
+# PLY type of each numpy dtype an extras column can have (kind and size; the writer stores little-endian).
+_PLY_TYPE = {"i1": "char", "u1": "uchar", "i2": "short", "u2": "ushort", "i4": "int", "u4": "uint",
+             "f4": "float", "f8": "double"}
+
+
+def _extras_of(names: tuple[str, ...]) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The non-layout properties that become extras, and those that cannot (not a valid extras name)."""
+    other = [n for n in names if n not in _LAYOUT]
+    usable = tuple(n for n in other if is_extras_name(n))
+    return usable, tuple(n for n in other if n not in usable)
+
+
+_Columns = tuple[int, tuple[np.ndarray, ...], tuple[str, ...], tuple[str, ...]]
 # Column maps by property-name tuple: files from one writer share a layout, so a load skips rebuilding it.
-_COLUMNS_CACHE: dict[tuple[str, ...], tuple[int, tuple[np.ndarray, ...]]] = {}
+_COLUMNS_CACHE: dict[tuple[str, ...], _Columns] = {}
 
 
-def _source_columns(vertex: PlyElement, path: str) -> tuple[int, tuple[np.ndarray, ...]]:
-    """SH degree and, per output field (means, quats, log_scales, opacity_logits, sh), the vertex property
-    index of each of its (flattened) columns."""
+def _source_columns(vertex: PlyElement, path: str) -> _Columns:
+    """SH degree; per output field (means, quats, log_scales, opacity_logits, sh), the vertex property index
+    of each of its (flattened) columns; the properties kept as extras and those dropped (see _extras_of)."""
     names = vertex.property_names
     cached = _COLUMNS_CACHE.get(names)
     if cached is not None:
@@ -90,7 +114,7 @@ def _source_columns(vertex: PlyElement, path: str) -> tuple[int, tuple[np.ndarra
     )
     if len(_COLUMNS_CACHE) >= 64:
         _COLUMNS_CACHE.clear()
-    result = _COLUMNS_CACHE[names] = (degree, tuple(np.asarray(c, dtype=np.int64) for c in columns))
+    result = _COLUMNS_CACHE[names] = (degree, tuple(np.asarray(c, dtype=np.int64) for c in columns), *_extras_of(names))
     return result
 
 
@@ -202,9 +226,14 @@ def _open_vertex(f, path: str) -> tuple[PlyHeader, PlyElement, int]:
 def read(path: str | os.PathLike, device: str | torch.device = "cpu", dtype: torch.dtype = torch.float32) -> Splats:
     """Read a Gaussian-splatting PLY file (any property order, extra properties, any numeric types).
 
+    Vertex properties outside graphdeco's layout become ``extras`` columns of their own type (see the
+    module docstring); a property whose name cannot name an extras column (not an identifier, or a
+    ``Splats`` field name) is dropped with a warning.
+
     Args:
         path: the file.
-        device, dtype: of the returned tensors (values are read as float32 first).
+        device, dtype: of the returned tensors (values are read as float32 first); ``dtype`` applies to the
+            five fields, not to the extras.
 
     Raises:
         SplatFormatError: not a PLY file, malformed or unsupported header, missing properties, an
@@ -214,10 +243,17 @@ def read(path: str | os.PathLike, device: str | torch.device = "cpu", dtype: tor
     path = os.fspath(path)
     with open(path, "rb") as f:
         header, vertex, offset = _open_vertex(f, path)
-        degree, columns = _source_columns(vertex, path)
+        degree, columns, extra_names, dropped = _source_columns(vertex, path)
+        if dropped:
+            warnings.warn(f"{path}: vertex properties {', '.join(dropped)} dropped: not usable as Splats.extras "
+                          "names (identifiers other than the Splats fields)", stacklevel=2)
         n = vertex.count
+        extras = {p.name: np.empty(n, p.dtype.newbyteorder("=")) for p in vertex.properties
+                  if p.name in extra_names} if extra_names else {}
         if not header.is_binary:
             table = _read_ascii(f, header, vertex, path)
+            for name in extra_names:
+                extras[name][:] = table[:, vertex.property_names.index(name)]
 
         k = num_sh_coeffs(degree)
         tensors = {
@@ -235,13 +271,13 @@ def read(path: str | os.PathLike, device: str | torch.device = "cpu", dtype: tor
             invalid_rows += _scatter(block_table, start, cols[0], cols[1], cols[2], int(cols[3][0]), cols[4], *outputs)
 
         if header.is_binary:
-            _read_binary(f, offset, vertex, fill, path)
+            _read_binary(f, offset, vertex, fill, extras, path)
         else:
             with np.errstate(over="ignore"):
                 table = table.astype(np.float32)
             fill(table, 0)
 
-    splats = Splats(**tensors)
+    splats = Splats(**tensors, extras={name: torch.from_numpy(values) for name, values in extras.items()})
     if invalid_rows:
         try:
             splats.validate()
@@ -265,8 +301,12 @@ def _scratch(nbytes: int) -> np.ndarray:
     return buf[:nbytes]
 
 
-def _read_binary(f, offset: int, vertex: PlyElement, fill, path: str) -> None:
-    """Read the vertex records block by block, a helper thread reading the next block while ``fill`` runs."""
+def _read_binary(f, offset: int, vertex: PlyElement, fill, extras: dict[str, np.ndarray], path: str) -> None:
+    """Read the vertex records block by block, a helper thread reading the next block while ``fill`` runs.
+
+    The ``extras`` columns are copied from the raw records in their own type (the table ``fill`` gets is
+    float32, which would round large integers and doubles).
+    """
     n, itemsize = vertex.count, vertex.itemsize
     whole = n * itemsize <= _WHOLE_READ_BYTES
     rows = n if whole else max(1, _BLOCK_BYTES // itemsize)
@@ -282,6 +322,10 @@ def _read_binary(f, offset: int, vertex: PlyElement, fill, path: str) -> None:
         f.seek(offset + start * itemsize)
         if f.readinto(block) != len(block):
             raise SplatFormatError(f"{path}: truncated while reading vertex {start}")
+        if extras:
+            records = block.view(vertex.dtype)
+            for name, values in extras.items():
+                values[start : start + m] = records[name]
         return as_table(block, m)
 
     if not prefetch:
@@ -297,53 +341,63 @@ def _read_binary(f, offset: int, vertex: PlyElement, fill, path: str) -> None:
             fill(table, index * rows)
 
 
-def _extra_columns(extra: Mapping[str, np.ndarray | torch.Tensor] | None, n: int,
-                   taken: list[str]) -> dict[str, np.ndarray]:
-    """Validated extra vertex properties: (N,) arrays as little-endian float32 or int32."""
-    columns: dict[str, np.ndarray] = {}
-    for name, values in (extra or {}).items():
-        if not name.isidentifier() or name in taken:
-            raise ValueError(f"extra property name {name!r} must be an identifier not among the splat properties")
-        v = np.asarray(values.detach().cpu() if isinstance(values, torch.Tensor) else values)
-        if v.shape != (n,):
-            raise ValueError(f"extra property {name!r} needs shape ({n},), got {v.shape}")
-        if v.dtype.kind in "biu":
-            if v.size and (v.min() < np.iinfo(np.int32).min or v.max() > np.iinfo(np.int32).max):
-                raise ValueError(f"extra property {name!r} has values outside the int32 range")
-            columns[name] = v.astype("<i4")
-        elif v.dtype.kind == "f":
-            columns[name] = v.astype("<f4")
-        else:
-            raise ValueError(f"extra property {name!r} must be numeric, got dtype {v.dtype}")
-    return columns
+def _extras_properties(splats: Splats) -> dict[str, np.ndarray]:
+    """The PLY vertex properties of ``splats.extras``: name -> (N,) little-endian array, in file order."""
+    props: dict[str, np.ndarray] = {}
+    for name, col in splats.extras.items():
+        values = col.detach().cpu()
+        if values.dtype == torch.bool:
+            values = values.to(torch.uint8)
+        elif values.dtype in (torch.float16, torch.bfloat16):
+            values = values.float()
+        elif values.dtype in (torch.int64, torch.uint64):  # PLY has no 64-bit integers
+            info = torch.iinfo(torch.int32)
+            if values.numel() and (values.min() < info.min or values.max() > info.max):
+                raise SplatValidationError(
+                    f"extras[{name!r}] ({values.dtype}) has values outside the int32 range; PLY has no 64-bit integers"
+                )
+            values = values.to(torch.int32)
+        array = values.numpy().reshape(len(values), -1)
+        code = array.dtype.str[1:]
+        if code not in _PLY_TYPE:
+            raise SplatValidationError(f"extras[{name!r}] has dtype {col.dtype}, which no PLY type holds")
+        if array.shape[1] == 0:
+            raise SplatValidationError(f"extras[{name!r}] has shape {tuple(col.shape)}: no values to store")
+        columns = [name] if values.ndim == 1 else [f"{name}_{j}" for j in range(array.shape[1])]
+        for j, prop in enumerate(columns):
+            if prop in _LAYOUT or prop in props:
+                raise SplatValidationError(
+                    f"extras[{name!r}] would be written as vertex property {prop!r}, which "
+                    + ("graphdeco's layout uses" if prop in _LAYOUT else "another extras column uses")
+                )
+            props[prop] = array[:, j].astype("<" + code)
+    return props
 
 
-def write(splats: Splats, path: str | os.PathLike, sh_degree: int | None = None,
-          extra: Mapping[str, np.ndarray | torch.Tensor] | None = None) -> None:
+def write(splats: Splats, path: str | os.PathLike, sh_degree: int | None = None) -> None:
     """Write ``splats`` in graphdeco-inria's PLY layout (float32, binary little-endian), atomically.
+
+    The extras columns follow as further vertex properties, in their own types (see the module docstring);
+    readers that go by property name ignore them, and :func:`read` brings them back as extras.
 
     Args:
         splats: the splats; any device or floating dtype (stored as float32).
         path: destination; replaced only once the whole file is written.
         sh_degree: SH degree to store (truncating or zero-padding); default the splats' own degree.
-        extra: per-splat properties appended after graphdeco's (name -> (N,) array; integers are stored
-            as ``int``, floats as ``float``), e.g. cluster labels; read them back with :func:`read_extra`.
-            Readers that go by property name ignore them.
 
     Raises:
-        SplatValidationError: the splats hold NaN, Inf outside opacity, or zero-length quaternions
-            (checked before anything is written).
-        ValueError: an extra property with a bad name, shape or type.
+        SplatValidationError: the splats hold NaN, Inf outside opacity, or zero-length quaternions, or an
+            extras column cannot be stored (dtype without a PLY type, 64-bit integers beyond int32, a
+            property name that the layout or another column takes); checked before anything is written.
     """
     s = checked_for_writing(splats, sh_degree)
     names = property_names(s.sh_degree)
     n = len(s)
-    extras = _extra_columns(extra, n, names)
-    ply_type = {"<i4": "int", "<f4": "float"}
+    extras = _extras_properties(s)
     header = "".join(
         ["ply\n", "format binary_little_endian 1.0\n", f"element vertex {n}\n"]
         + [f"property float {name}\n" for name in names]
-        + [f"property {ply_type[v.dtype.str]} {name}\n" for name, v in extras.items()]
+        + [f"property {_PLY_TYPE[v.dtype.str[1:]]} {name}\n" for name, v in extras.items()]
         + ["end_header\n"]
     ).encode("ascii")
 
@@ -351,9 +405,11 @@ def write(splats: Splats, path: str | os.PathLike, sh_degree: int | None = None,
     opacity, sh = s.opacity_logits.numpy(), s.sh.numpy()
     per_channel = sh.shape[1] - 1
     rest = 9 + 3 * per_channel
-    rows = max(1, _BLOCK_BYTES // (4 * (len(names) + len(extras))))
+    # The record: the layout's floats as one sub-array (filled from ``buf`` in one assignment), then the
+    # extras; the sub-array's name has a space, so no extras property can take it.
+    record = np.dtype([("splat layout", "<f4", (len(names),))] + [(name, v.dtype) for name, v in extras.items()])
+    rows = max(1, _BLOCK_BYTES // record.itemsize)
     buf = np.zeros((min(rows, max(n, 1)), len(names)), dtype="<f4")  # normals stay zero
-    record = np.dtype([(name, "<f4") for name in names] + [(name, v.dtype) for name, v in extras.items()])
     with atomic_write(path) as f:
         f.write(header)
         for start in range(0, n, rows):
@@ -370,15 +426,17 @@ def write(splats: Splats, path: str | os.PathLike, sh_degree: int | None = None,
                 f.write(b)
                 continue
             rec = np.empty(stop - start, dtype=record)
-            for i, name in enumerate(names):
-                rec[name] = b[:, i]
+            rec["splat layout"] = b
             for name, v in extras.items():
                 rec[name] = v[start:stop]
             f.write(rec.tobytes())
 
 
 def read_extra(path: str | os.PathLike, names: Sequence[str] | None = None) -> dict[str, np.ndarray]:
-    """Vertex properties of a PLY file other than the splat's own (e.g. labels written with ``extra``).
+    """Vertex properties of a PLY file other than graphdeco's layout, without reading the splats.
+
+    :func:`read` returns the same columns as ``Splats.extras``; this reads them from any PLY vertex element
+    (the splat properties need not be there or be valid) and can pick some by name.
 
     Args:
         path: a PLY file (binary or ASCII).
@@ -394,8 +452,7 @@ def read_extra(path: str | os.PathLike, names: Sequence[str] | None = None) -> d
     with open(path, "rb") as f:
         header, vertex, offset = _open_vertex(f, path)
         present = vertex.property_names
-        own = set(property_names(3))
-        wanted = list(names) if names is not None else [p for p in present if p not in own]
+        wanted = list(names) if names is not None else [p for p in present if p not in _LAYOUT]
         missing = [p for p in wanted if p not in present]
         if missing:
             raise SplatFormatError(f"{path}: no vertex properties {', '.join(map(repr, missing))}")

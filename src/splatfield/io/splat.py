@@ -27,7 +27,7 @@ from .._atomic import atomic_write
 from ..errors import DataLossWarning, SplatFormatError, SplatValidationError
 from ..sh import C0
 from ..splats import Splats
-from ._writing import checked_for_writing
+from ._writing import checked_for_writing, warn_extras_dropped
 
 RECORD = np.dtype([("position", "<f4", 3), ("scale", "<f4", 3), ("rgba", "u1", 4), ("rotation", "u1", 4)])
 
@@ -98,6 +98,7 @@ def write(splats: Splats, path: str | os.PathLike, sort: bool = False) -> None:
         DataLossWarning: the splats have SH bands above degree 0, which the format cannot hold.
     """
     s = checked_for_writing(splats)
+    warn_extras_dropped(s, path, ".splat")
     if s.sh_degree > 0:
         bands = "band 1" if s.sh_degree == 1 else f"bands 1-{s.sh_degree}"
         warnings.warn(f"{os.fspath(path)}: .splat stores SH degree 0; SH {bands} of the splats dropped",

@@ -50,7 +50,7 @@ from .._atomic import atomic_write
 from ..errors import DataLossWarning, FormatRangeError, SplatFormatError
 from ..sh import num_sh_coeffs
 from ..splats import Splats
-from ._writing import checked_for_writing
+from ._writing import checked_for_writing, warn_extras_dropped
 
 MAGIC = 0x5053474E  # b"NGSP" little-endian
 LATEST_VERSION = 4
@@ -473,6 +473,7 @@ def write(
     if not (1 <= sh1_bits <= 8 and 1 <= sh_rest_bits <= 8):
         raise ValueError(f"SH bits must be in 1..8, got sh1_bits={sh1_bits}, sh_rest_bits={sh_rest_bits}")
     s = checked_for_writing(splats)
+    warn_extras_dropped(s, path, "SPZ")
     arrays = {k: v.astype(np.float64) for k, v in s.numpy().items()}
     means, quats, sh = arrays["means"], arrays["quats"], arrays["sh"]
     if frame == "rdf":

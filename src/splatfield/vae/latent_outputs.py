@@ -66,7 +66,7 @@ def write_clusters(out_dir: str | os.PathLike, splats: Splats, truth: Tensor,
     panels, names = [], []
     for name, by_key in [("truth", {"features": truth}), *labels.items()]:
         if name != "truth":
-            ply.write(splats, out / f"clusters_{name}.ply", extra={"cluster": by_key["features"]})
+            ply.write(splats.with_extras(cluster=by_key["features"]), out / f"clusters_{name}.ply")
         for key, value in by_key.items():
             panels.append(render(colour_by_label(splats, value), cam).rgb.clamp(0, 1))
             names.append(name if key == "features" else f"{name} +position")
