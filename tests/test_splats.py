@@ -279,3 +279,11 @@ def test_concat_refuses_mismatched_extras():
         Splats.concat([a, a.with_extras(label=a.extras["label"].long())])
     with pytest.raises(SplatValidationError, match=r"extras\['normal'\] is torch.float32 \(2,\)"):
         Splats.concat([a, a.with_extras(normal=a.extras["normal"][:, :2])])
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_extras_move_to_cuda_and_back():
+    s = _labelled().with_extras(u16=torch.arange(10).to(torch.uint16))
+    g = s.to("cuda")
+    assert all(col.device.type == "cuda" for col in g.extras.values())
+    assert Splats.concat([g, g[g.extras["mask"]]]).to("cpu") == Splats.concat([s, s[s.extras["mask"]]])
