@@ -133,8 +133,7 @@ def main() -> None:
             g = torch.Generator().manual_seed(0)
             sh = scene.sh.clone()
             sh[:, 1:] = torch.randn(sh[:, 1:].shape, generator=g) * 0.05
-            cases.append((path.name + " +SH", scene.sh_degree, sf.Splats(
-                scene.means, scene.quats, scene.log_scales, scene.opacity_logits, sh)))
+            cases.append((path.name + " +SH", scene.sh_degree, scene.replace(sh=sh)))
         for name, degree, orig in cases:
             for dtype in (torch.float64, torch.float32):
                 t0 = time.perf_counter()

@@ -35,7 +35,7 @@ def synthetic_scene(n: int = SYNTHETIC_N, seed: int = 0) -> sf.Splats:
     logits = torch.randn(n, generator=g) * 2.0 + 1.0
     sh = torch.randn(n, 16, 3, generator=g) * 0.1
     sh[:, 0] = torch.randn(n, 3, generator=g) * 0.8
-    return sf.Splats(means, quats, log_scales, logits, sh)
+    return sf.Splats(means=means, quats=quats, log_scales=log_scales, opacity_logits=logits, sh=sh)
 
 
 def load_scene(path: Path) -> tuple[sf.Splats, str]:

@@ -18,7 +18,6 @@ from scipy.optimize import linear_sum_assignment
 
 from splatfield import vae
 from splatfield.field import sample
-from splatfield.splats import Splats
 from splatfield.vae import VAECodec
 from splatfield.vae.data import random_training_splats
 from splatfield.vae.losses import chamfer, cost_matrix, sinkhorn_w2
@@ -65,9 +64,9 @@ def bench_losses(batch: int, repeat: int) -> None:
     # accuracy against the exact optimum on near pairs (a perturbed Gaussian: the late-training regime)
     n = 48
     s = random_training_splats(n, 0, g)
-    s2 = Splats(s.means, s.quats + 0.05 * torch.randn(n, 4, generator=g),
-                s.log_scales + 0.1 * torch.randn(n, 3, generator=g), s.opacity_logits,
-                s.sh + 0.05 * torch.randn(s.sh.shape, generator=g))
+    s2 = s.replace(quats=s.quats + 0.05 * torch.randn(n, 4, generator=g),
+                   log_scales=s.log_scales + 0.1 * torch.randn(n, 3, generator=g),
+                   sh=s.sh + 0.05 * torch.randn(s.sh.shape, generator=g))
     for label, b in (("near", sample(s2).cloud().float()), ("far", y[:n])):
         a = sample(s).cloud().float()
         c = cost_matrix(a, b).double().numpy()

@@ -36,8 +36,8 @@ def _flat_splats(n: int, log_ratio: float, sh_degree: int, seed: int = 0) -> Spl
                               torch.full((n,), -1.0 + log_ratio)], -1)
     log_scales = log_scales[:, torch.randperm(3, generator=g)]
     sh = torch.randn(n, num_sh_coeffs(sh_degree), 3, generator=g) * 0.2
-    return Splats(torch.randn(n, 3, generator=g, dtype=F64), random_quats(n, g).to(F64), log_scales.to(F64),
-                  torch.randn(n, generator=g, dtype=F64), sh.to(F64))
+    return Splats(means=torch.randn(n, 3, generator=g, dtype=F64), quats=random_quats(n, g).to(F64),
+                  log_scales=log_scales.to(F64), opacity_logits=torch.randn(n, generator=g, dtype=F64), sh=sh.to(F64))
 
 
 # ---------------------------------------------------------------------- template
@@ -165,8 +165,8 @@ def test_needles_and_equal_scales() -> None:
     spheroid = torch.tensor([-2.0, -2.0, -3.0], dtype=F64).expand(n, 3)
     ball = torch.full((n, 3), -1.5, dtype=F64)
     for log_scales in (needle, spheroid, ball):
-        s = Splats(torch.zeros(n, 3, dtype=F64), q, log_scales.clone(), torch.zeros(n, dtype=F64),
-                   torch.randn(n, 16, 3, generator=g, dtype=F64) * 0.3)
+        s = Splats(means=torch.zeros(n, 3, dtype=F64), quats=q, log_scales=log_scales.clone(),
+                   opacity_logits=torch.zeros(n, dtype=F64), sh=torch.randn(n, 16, 3, generator=g, dtype=F64) * 0.3)
         r = invert(sample(s), dtype=F64)
         assert _rel_cov_err(s, r) < 1e-12
         assert (r.log_scales - s.log_scales.sort(-1, descending=True).values).abs().max() < 1e-4
@@ -187,7 +187,7 @@ def test_scale_invariance() -> None:
     base = random_splats(20, 2, seed=11).to(dtype=F64)
     clouds = []
     for c in (1e-4, 1.0, 1e3):
-        s = Splats(base.means * c, base.quats, base.log_scales + math.log(c), base.opacity_logits, base.sh)
+        s = base.replace(means=base.means * c, log_scales=base.log_scales + math.log(c))
         f = sample(s)
         assert torch.allclose(f.log_size, base.log_scales.amax(-1) + math.log(c), atol=1e-12)
         clouds.append(f.cloud())
@@ -200,13 +200,13 @@ def test_reparameterisation_invariance() -> None:
     s = random_splats(10, 3, seed=12, log_scale_range=(-6.0, -1.0)).to(dtype=F64)
     ref = sample(s)
     rot, ls = s.rotations, s.log_scales
-    variants = [Splats(s.means, -s.quats, ls, s.opacity_logits, s.sh)]
+    variants = [s.replace(quats=-s.quats, log_scales=ls)]
     # axes permuted with their scales (cyclic: keeps det +1) and two axes negated (a half turn)
     for perm, signs in (([1, 2, 0], [1, 1, 1]), ([2, 0, 1], [1, 1, 1]), ([0, 1, 2], [-1, -1, 1]),
                         ([1, 0, 2], [1, 1, -1])):
         new_rot = rot[:, :, perm] * torch.tensor(signs, dtype=F64)
         assert torch.allclose(torch.linalg.det(new_rot), torch.ones(10, dtype=F64))
-        variants.append(Splats(s.means, rotmat_to_quat(new_rot) * 3.0, ls[:, perm], s.opacity_logits, s.sh))
+        variants.append(s.replace(quats=rotmat_to_quat(new_rot) * 3.0, log_scales=ls[:, perm]))
     for v in variants:
         assert _rel_cov_err(s, v) < 1e-12
         f = sample(v)
@@ -371,7 +371,7 @@ def _mixed_splats(n: int, degree: int, seed: int) -> Splats:
 def test_sample_kernel_equals_torch_formulation(degree: int, field_dtype: torch.dtype) -> None:
     s = _mixed_splats(60, degree, seed=20 + degree)
     fast = sample(s, dtype=field_dtype)
-    ref = sample(Splats(s.means, s.quats, s.log_scales, s.opacity_logits, s.sh.clone().requires_grad_(True)),
+    ref = sample(s.replace(sh=s.sh.clone().requires_grad_(True)),
                  dtype=field_dtype)  # a gradient is needed: the differentiable torch path
     assert ref.colors.requires_grad and not fast.colors.requires_grad
     tol = 1e-14 if field_dtype == F64 else 1e-7  # float32: at most one rounding step apart
@@ -384,7 +384,7 @@ def test_sample_kernel_equals_torch_formulation(degree: int, field_dtype: torch.
 def test_sample_is_differentiable() -> None:
     s = random_splats(30, 2, seed=24).to(dtype=F64)
     quats, log_scales, sh = (t.clone().requires_grad_(True) for t in (s.quats, s.log_scales, s.sh))
-    f = sample(Splats(s.means, quats, log_scales, s.opacity_logits, sh))
+    f = sample(s.replace(quats=quats, log_scales=log_scales, sh=sh))
     (f.points.square().sum() + f.colors.sum()).backward()
     assert all(t.grad is not None and torch.isfinite(t.grad).all() for t in (quats, log_scales, sh))
     assert sh.grad.abs().sum() > 0 and log_scales.grad.abs().sum() > 0
@@ -406,8 +406,8 @@ def test_invert_kernel_equals_reference_formulation(degree: int, field_dtype: to
     for f in (exact, decoded):
         r = invert(f, dtype=F64)
         rot, log_ext, sh = _reference_invert(f, degree)
-        ref = Splats(f.centers.to(F64), rotmat_to_quat(rot), log_ext + f.log_size.to(F64)[:, None],
-                     r.opacity_logits, sh)
+        ref = Splats(means=f.centers.to(F64), quats=rotmat_to_quat(rot),
+                     log_scales=log_ext + f.log_size.to(F64)[:, None], opacity_logits=r.opacity_logits, sh=sh)
         assert _rel_cov_err(ref, r) < 1e-12
         # log-scales where the points resolve them (the e^-40 axes come back at noise level, ~e^-37.5)
         resolved = log_ext > -30.0

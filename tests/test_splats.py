@@ -16,9 +16,11 @@ from splatfield.sh import C0
 
 def test_shapes_are_checked_and_errors_name_the_field():
     with pytest.raises(SplatValidationError, match="quats"):
-        Splats(torch.zeros(3, 3), torch.zeros(3, 3), torch.zeros(3, 3), torch.zeros(3), torch.zeros(3, 1, 3))
+        Splats(means=torch.zeros(3, 3), quats=torch.zeros(3, 3), log_scales=torch.zeros(3, 3),
+               opacity_logits=torch.zeros(3), sh=torch.zeros(3, 1, 3))
     with pytest.raises(SplatValidationError, match="sh"):
-        Splats(torch.zeros(3, 3), torch.ones(3, 4), torch.zeros(3, 3), torch.zeros(3), torch.zeros(3, 5, 3))
+        Splats(means=torch.zeros(3, 3), quats=torch.ones(3, 4), log_scales=torch.zeros(3, 3),
+               opacity_logits=torch.zeros(3), sh=torch.zeros(3, 5, 3))
 
 
 def test_validate_counts_bad_entries():
@@ -114,6 +116,16 @@ def test_to_and_numpy():
 
 
 # ---------------------------------------------------------------------------------------------- frozen, replace
+def test_construction_is_keyword_only():
+    t = random_splats(3).tensors()
+    # means and log_scales have the same shape: a positional swap would pass every shape check
+    with pytest.raises(TypeError, match="positional"):
+        Splats(t["means"], t["quats"], t["log_scales"], t["opacity_logits"], t["sh"])  # type: ignore[misc]
+    with pytest.raises(TypeError, match="positional"):
+        Splats.from_numpy(*(v.numpy() for v in t.values()))  # type: ignore[misc]
+    assert Splats(**t) == random_splats(3)
+
+
 def test_frozen_and_replace():
     s = random_splats(6, 1, seed=1).with_extras(label=torch.arange(6))
     with pytest.raises(dataclasses.FrozenInstanceError):

@@ -101,8 +101,8 @@ def _make(pos, rot, log_scale, rgb, opacity_logit, sh_degree, g) -> Splats:
     sh = torch.zeros(n, num_sh_coeffs(sh_degree), 3)
     sh[:, 0] = rgb_to_sh(rgb.clamp(0, 1))
     jitter = 0.15 * torch.randn(n, 3, generator=g)
-    return Splats(pos.float(), rotmat_to_quat(rot.float()), (log_scale + jitter).float(),
-                  torch.full((n,), float(opacity_logit)), sh)
+    return Splats(means=pos.float(), quats=rotmat_to_quat(rot.float()), log_scales=(log_scale + jitter).float(),
+                  opacity_logits=torch.full((n,), float(opacity_logit)), sh=sh)
 
 
 def _hsv_to_rgb(h: torch.Tensor, s: torch.Tensor, v: torch.Tensor) -> torch.Tensor:

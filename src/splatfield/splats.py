@@ -49,7 +49,7 @@ def _rebuild(tensors: dict[str, Tensor], extras: dict[str, Tensor]) -> Splats:
     return Splats(**tensors, extras=extras)
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, kw_only=True, eq=False)
 class Splats:
     """N 3D Gaussians.
 
@@ -72,7 +72,7 @@ class Splats:
           ``exp(log_scales)`` share it.
         - ``quats`` are (w, x, y, z); the rotation is that of the normalised quaternion, so ``c * q``
           for any c != 0 (``-q`` included) is the same rotation. Column j of :attr:`rotations` is local
-          axis j in world coordinates.
+          axis j in world coordinates (rotation conventions: :mod:`splatfield.geometry`).
         - ``log_scales`` are natural logs of standard deviations, so :attr:`covariances` is
           R diag(exp(2 log_scales)) R^T.
         - ``opacity_logits`` are logits: opacity = sigmoid(logit); +inf / -inf give exactly 1 / 0.
@@ -81,7 +81,8 @@ class Splats:
 
     The five fields share one device and floating dtype; extras keep their own dtypes. ``Splats`` is
     frozen: fields cannot be reassigned and operations return new objects; build variants with
-    :meth:`replace`, :meth:`with_extras` and :meth:`without_extras`.
+    :meth:`replace`, :meth:`with_extras` and :meth:`without_extras`. Construction is by keyword only:
+    ``means`` and ``log_scales`` have the same shape, so a positional swap would pass validation.
     """
 
     means: Tensor
@@ -100,6 +101,7 @@ class Splats:
     @classmethod
     def from_numpy(
         cls,
+        *,
         means: np.ndarray,
         quats: np.ndarray,
         log_scales: np.ndarray,
@@ -108,7 +110,7 @@ class Splats:
         device: str | torch.device = "cpu",
         dtype: torch.dtype = torch.float32,
     ) -> Splats:
-        """Build from numpy arrays (copied only where dtype or layout require it)."""
+        """Build from numpy arrays (copied only where dtype or layout require it); keywords only, as ``Splats``."""
         def t(a: np.ndarray) -> Tensor:
             return torch.as_tensor(np.ascontiguousarray(a), device=device).to(dtype)
 

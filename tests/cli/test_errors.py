@@ -123,7 +123,7 @@ def test_bad_input_leaves_an_existing_output_untouched(scenes, capsys):
 
 def _scene_reaching(tmp_path: Path, largest: float) -> Path:
     s = random_splats(200, 0, seed=2, extent=1.0)
-    s = sf.Splats(s.means * (largest / float(s.means.abs().max())), s.quats, s.log_scales, s.opacity_logits, s.sh)
+    s = s.replace(means=s.means * (largest / float(s.means.abs().max())))
     sf.save(s, tmp_path / "big.ply")
     return tmp_path / "big.ply"
 
@@ -182,7 +182,7 @@ def test_splat_file_whose_first_bytes_spell_spz_magic(tmp_path, capsys):
     s = random_splats(3, 0, seed=4)
     means = s.means.clone()
     means[0, 0] = struct.unpack("<f", b"NGSP")[0]
-    sf.save(sf.Splats(means, s.quats, s.log_scales, s.opacity_logits, s.sh), tmp_path / "odd.splat")
+    sf.save(s.replace(means=means), tmp_path / "odd.splat")
     capsys.readouterr()
     assert main(["info", str(tmp_path / "odd.splat"), "--json"]) == 0
     info = json.loads(capsys.readouterr().out)

@@ -13,7 +13,6 @@ import splatfield as sf
 import splatfield.cli.latent  # noqa: F401  (registers the commands until cli/__init__ imports it)
 from splatfield.cli import main
 from splatfield.io.ply import read_extra
-from splatfield.splats import Splats
 from splatfield.vae.data import random_training_splats
 from splatfield.vae.train import TrainConfig, train
 
@@ -30,7 +29,7 @@ def setup(tmp_path_factory) -> dict:
     for i, name in enumerate(("a", "b")):
         s = random_training_splats(30, 0, torch.Generator().manual_seed(i))
         means = torch.randn(30, 3, generator=torch.Generator().manual_seed(10 + i))
-        sf.save(Splats(means, s.quats, s.log_scales - 2, s.opacity_logits, s.sh), root / f"{name}.ply")
+        sf.save(s.replace(means=means, log_scales=s.log_scales - 2), root / f"{name}.ply")
         paths[name] = root / f"{name}.ply"
     paths["c"] = root / "c.ply"  # a different count
     sf.save(sf.load(paths["a"])[:20], paths["c"])

@@ -46,3 +46,9 @@ def test_side_by_side_without_normalising_keeps_sizes():
     assert cb - ca == pytest.approx(1.25 * extent, rel=1e-5)
     with pytest.raises(ValueError, match="non-empty"):
         side_by_side([a, Splats.empty()])
+
+
+def test_side_by_side_leaves_the_scenes_extras_out():
+    a = _blob(10, 1.0, 0.0, 0).with_extras(transform=torch.zeros(10))  # a column only one scene has
+    merged, labels = side_by_side([a, _blob(5, 1.0, 0.0, 1)])
+    assert merged.extras == {} and labels.tolist() == [0] * 10 + [1] * 5

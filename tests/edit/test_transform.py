@@ -52,3 +52,9 @@ def test_a_scaled_scene_seen_from_a_scaled_camera_looks_the_same():
     a = sf.render(s, cam).rgb
     b = sf.render(scale(s, 3.0), far).rgb
     assert float(psnr(b, a)) > 60
+
+
+def test_extras_stay_with_their_splats():
+    s = _scene().with_extras(label=torch.arange(40, dtype=torch.int32))
+    for moved in (translate(s, (1.0, 0.0, 0.0)), scale(s, 2.0)):
+        assert moved.extras.keys() == {"label"} and moved.extras["label"] is s.extras["label"]

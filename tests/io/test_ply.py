@@ -109,7 +109,7 @@ def test_infinite_opacity_survives(tmp_path):
     s = random_splats(10, 1, seed=4)
     logits = s.opacity_logits.clone()
     logits[0], logits[1] = float("inf"), float("-inf")
-    s = sf.Splats(s.means, s.quats, s.log_scales, logits, s.sh)
+    s = s.replace(opacity_logits=logits)
     ply.write(s, tmp_path / "inf.ply")
     r = ply.read(tmp_path / "inf.ply")
     assert r.opacity_logits[0] == float("inf") and r.opacity_logits[1] == float("-inf")
@@ -349,7 +349,7 @@ def test_ascii(tmp_path, degree):
     s = random_splats(70, degree, seed=14)
     logits = s.opacity_logits.clone()
     logits[3] = float("inf")
-    s = sf.Splats(s.means, s.quats, s.log_scales, logits, s.sh)
+    s = s.replace(opacity_logits=logits)
     cols = columns_of(s, normals=False)
     cols = {"transform": np.ones(70, np.float32), **dict(reversed(list(cols.items())))}
     write_custom(tmp_path / "ascii.ply", cols, fmt="ascii")
@@ -536,7 +536,7 @@ def test_invalid_splats_leave_existing_file(tmp_path):
     means = s.means.clone()
     means[4, 1] = float("nan")
     with pytest.raises(SplatValidationError, match="means"):
-        ply.write(sf.Splats(means, s.quats, s.log_scales, s.opacity_logits, s.sh), path)
+        ply.write(s.replace(means=means), path)
     assert path.read_bytes() == before
     assert os.listdir(tmp_path) == ["v.ply"]
 

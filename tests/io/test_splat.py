@@ -148,6 +148,6 @@ def test_invalid_splats_leave_existing_file(tmp_path):
     quats = s.quats.clone()
     quats[1] = 0.0
     with pytest.raises(SplatValidationError, match="zero-length quaternion"):
-        splat.write(sf.Splats(s.means, quats, s.log_scales, s.opacity_logits, s.sh), path)
+        splat.write(s.replace(quats=quats), path)
     assert path.read_bytes() == before
     assert os.listdir(tmp_path) == ["keep.splat"]

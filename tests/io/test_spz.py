@@ -232,7 +232,8 @@ def test_flip_preserves_covariance_and_sh_colour():
     s = random_splats(500, sh_degree=3, seed=6, higher_sh_std=0.5).to(dtype=torch.float64)
     m = s.numpy()
     means, quats, sh = spz.flip_frame(m["means"], m["quats"], m["sh"])
-    flipped = Splats.from_numpy(means, quats, m["log_scales"], m["opacity_logits"], sh, dtype=torch.float64)
+    flipped = Splats.from_numpy(means=means, quats=quats, log_scales=m["log_scales"],
+                                opacity_logits=m["opacity_logits"], sh=sh, dtype=torch.float64)
     # the world turned by F = diag(1, -1, -1): Sigma -> F Sigma F, x -> F x
     np.testing.assert_allclose(flipped.covariances.numpy(), F @ s.covariances.numpy() @ F, atol=1e-12)
     np.testing.assert_allclose(flipped.means.numpy(), m["means"] @ F, atol=0)
@@ -403,7 +404,7 @@ def test_legacy_bad_input(tmp_path):
 
 # ------------------------------------------------------------------ position range: fractional bits
 def _scaled(s: Splats, factor: float) -> Splats:
-    return Splats(s.means * factor, s.quats, s.log_scales, s.opacity_logits, s.sh)
+    return s.replace(means=s.means * factor)
 
 
 def _header_bits(path) -> int:
@@ -441,11 +442,11 @@ def test_forced_fractional_bits_are_written_and_honoured(tmp_path, version):
 
 def test_positions_beyond_the_forced_or_any_range_are_a_typed_error(tmp_path):
     far = _scaled(random_splats(20, seed=14), 1.0)
-    far = Splats(far.means + torch.tensor([3000.0, 0, 0]), far.quats, far.log_scales, far.opacity_logits, far.sh)
+    far = far.replace(means=far.means + torch.tensor([3000.0, 0, 0]))
     with pytest.raises(FormatRangeError, match=r"beyond the \+-2,048 that SPZ holds with 12 fractional bits; "
                                                r"at most 11 fit"):
         spz.write(far, tmp_path / "a.spz", fractional_bits=12)
-    huge = Splats(far.means * 3000, far.quats, far.log_scales, far.opacity_logits, far.sh)
+    huge = far.replace(means=far.means * 3000)
     with pytest.raises(FormatRangeError, match="beyond SPZ's 24-bit fixed-point range"):
         spz.write(huge, tmp_path / "a.spz")
     assert list(tmp_path.iterdir()) == []
@@ -468,7 +469,7 @@ def test_splat_transform_reads_our_fractional_bits(tmp_path, splat_transform):
     import subprocess
 
     s = random_splats(500, seed=16, extent=1.0)
-    s = Splats(s.means * 9000.0, s.quats, s.log_scales, s.opacity_logits, s.sh)  # |x| up to ~9000: 9 bits
+    s = s.replace(means=s.means * 9000.0)  # |x| up to ~9000: 9 bits
     path = tmp_path / "far.spz"
     spz.write(s, path, frame="as_stored")  # splat-transform keeps SPZ coordinates as stored
     assert _header_bits(path) == 9

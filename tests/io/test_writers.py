@@ -95,7 +95,7 @@ def _splat_starting_with(path, magic: bytes, n: int = 4) -> sf.Splats:
     (x,) = struct.unpack("<f", magic)
     means = s.means.clone()
     means[0, 0] = x
-    s = sf.Splats(means, s.quats, s.log_scales, s.opacity_logits, s.sh)
+    s = s.replace(means=means)
     splat.write(s, path)
     assert path.read_bytes()[:4] == magic
     return s

@@ -26,7 +26,8 @@ def splats_at(points, log_scale, logits, colors) -> sf.Splats:
     quats = torch.tensor([[1.0, 0, 0, 0]] * n)
     log_scales = torch.full((n, 3), float(log_scale))
     sh = rgb_to_sh(torch.tensor(np.asarray(colors), dtype=torch.float32))[:, None, :]
-    return sf.Splats(means, quats, log_scales, torch.tensor(logits, dtype=torch.float32), sh)
+    return sf.Splats(means=means, quats=quats, log_scales=log_scales,
+                     opacity_logits=torch.tensor(logits, dtype=torch.float32), sh=sh)
 
 
 def test_single_gaussian_centre_and_neighbour() -> None:
@@ -129,8 +130,9 @@ def test_background_gradient_is_final_transmittance() -> None:
 def test_sh_degree_argument_truncates() -> None:
     g = torch.Generator().manual_seed(3)
     n = 20
-    sp = sf.Splats(torch.randn(n, 3, generator=g) * 0.3 + torch.tensor([0, 0, 4.0]), torch.randn(n, 4, generator=g),
-                   torch.full((n, 3), -2.5), torch.zeros(n), torch.randn(n, 16, 3, generator=g) * 0.3)
+    sp = sf.Splats(means=torch.randn(n, 3, generator=g) * 0.3 + torch.tensor([0, 0, 4.0]),
+                   quats=torch.randn(n, 4, generator=g), log_scales=torch.full((n, 3), -2.5),
+                   opacity_logits=torch.zeros(n), sh=torch.randn(n, 16, 3, generator=g) * 0.3)
     cam = camera(40, 30)
     low = render(sp, cam, sh_degree=1)
     torch.testing.assert_close(low.rgb, render(sp.with_sh_degree(1), cam).rgb)

@@ -31,7 +31,7 @@ def random_scene(n: int, degree: int, seed: int, dense: bool = False, dtype=torc
     k = (degree + 1) ** 2
     sh = torch.randn(n, k, 3, generator=g, dtype=torch.float64) * 0.6
     sh[:, 1:] *= 0.5
-    return sf.Splats(means, quats, log_scales, logits, sh).to(dtype=dtype)
+    return sf.Splats(means=means, quats=quats, log_scales=log_scales, opacity_logits=logits, sh=sh).to(dtype=dtype)
 
 
 def make_camera() -> sf.Camera:

@@ -36,8 +36,9 @@ def test_random_training_splats_distribution():
 
 def test_custom_distribution_and_pool():
     dist = GaussianDistribution(log_scale_range=(-3.0, -2.0), opacity_logit_range=(0.0, 1.0))
-    pool = Splats(torch.ones(5, 3), torch.tensor([[2.0, 0, 0, 0]]).repeat(5, 1), torch.full((5, 3), -1.0),
-                  torch.tensor([float("inf")] * 5), torch.zeros(5, 1, 3))
+    pool = Splats(means=torch.ones(5, 3), quats=torch.tensor([[2.0, 0, 0, 0]]).repeat(5, 1),
+                  log_scales=torch.full((5, 3), -1.0), opacity_logits=torch.tensor([float("inf")] * 5),
+                  sh=torch.zeros(5, 1, 3))
     s = random_training_splats(100, 1, torch.Generator().manual_seed(0), dist, pool, pool_fraction=0.3)
     from_pool = (s.log_scales == -1.0).all(1)
     assert int(from_pool.sum()) == 30
@@ -129,7 +130,7 @@ def test_default_capacities_match():
 
 def test_param_representation_round_trip():
     s = random_training_splats(64, 3, torch.Generator().manual_seed(1))
-    s = Splats(torch.randn(64, 3), s.quats, s.log_scales, s.opacity_logits.clamp(-5, 9), s.sh)
+    s = s.replace(means=torch.randn(64, 3), opacity_logits=s.opacity_logits.clamp(-5, 9))
     for opacity in ("sigmoid", "logit"):
         m = ParamVAE(sh_degree=3, latent_dim=8, hidden_width=32, opacity=opacity)
         rep, log_size = m.represent(s)

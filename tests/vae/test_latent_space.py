@@ -41,7 +41,7 @@ def test_reparameterisations_describe_the_same_gaussian():
     s = gaussians(64, seed=2, sh_degree=2)
     cam = Camera.look_at((0.0, 0.0, -6.0), (0.0, 0.0, 0.0), width=32, height=32)
     one = s[5]
-    ref = sf.render(Splats(one.means, one.quats, one.log_scales, torch.full((1,), 3.0), one.sh), cam).rgb
+    ref = sf.render(one.replace(opacity_logits=torch.full((1,), 3.0)), cam).rgb
     for name, r in ls.reparameterisations(s).items():
         assert torch.allclose(r.covariances, s.covariances, atol=1e-5), name
         assert torch.equal(r.sh, s.sh) and torch.equal(r.means, s.means) and torch.equal(r.opacity_logits,
@@ -51,7 +51,7 @@ def test_reparameterisations_describe_the_same_gaussian():
         assert (r.quats - s.unit_quats).abs().amax() > 0.1, name
         # ... the Gaussian does not: same render, and the same field as a point set
         o = r[5]
-        img = sf.render(Splats(o.means, o.quats, o.log_scales, torch.full((1,), 3.0), o.sh), cam).rgb
+        img = sf.render(o.replace(opacity_logits=torch.full((1,), 3.0)), cam).rgb
         assert torch.allclose(img, ref, atol=1e-4), name
         fa, fb = sample(s, n_points=96), sample(r, n_points=96)
         nearest = torch.cdist(fa.points, fb.points).amin(-1)
@@ -115,10 +115,9 @@ def test_exact_w2_values():
 
 
 def test_smoothness_even_rotation_is_one_uneven_is_not():
-    g = Splats(torch.zeros(1, 3), torch.tensor([[1.0, 0, 0, 0]]), torch.tensor([[0.0, -1.0, -2.0]]),
-               torch.zeros(1), torch.zeros(1, 1, 3))
-    turned = Splats(g.means, torch.tensor([[math.cos(0.6), 0.3, math.sin(0.6), 0.1]]), g.log_scales,
-                    g.opacity_logits, g.sh)
+    g = Splats(means=torch.zeros(1, 3), quats=torch.tensor([[1.0, 0, 0, 0]]),
+               log_scales=torch.tensor([[0.0, -1.0, -2.0]]), opacity_logits=torch.zeros(1), sh=torch.zeros(1, 1, 3))
+    turned = g.replace(quats=torch.tensor([[math.cos(0.6), 0.3, math.sin(0.6), 0.1]]))
     frames = ls.interpolate(g, turned, 7, "theta")  # constant angular velocity, fixed shape and colour
     assert ls.smoothness(frames).item() == pytest.approx(1.0, abs=1e-3)
     d = ls.step_distances(frames)
@@ -161,9 +160,9 @@ def test_interpolation_study_knows_even_and_uneven_morphs():
 
 
 def test_strip_shows_tiny_gaussians():
-    a = Splats(torch.zeros(1, 3), torch.tensor([[1.0, 0, 0, 0]]), torch.full((1, 3), -7.0), torch.full((1,), 5.0),
-               torch.full((1, 1, 3), 1.0))
-    b = Splats(torch.full((1, 3), 1e-3), a.quats, torch.tensor([[-6.0, -7.0, -8.0]]), a.opacity_logits, a.sh)
+    a = Splats(means=torch.zeros(1, 3), quats=torch.tensor([[1.0, 0, 0, 0]]), log_scales=torch.full((1, 3), -7.0),
+               opacity_logits=torch.full((1,), 5.0), sh=torch.full((1, 1, 3), 1.0))
+    b = a.replace(means=torch.full((1, 3), 1e-3), log_scales=torch.tensor([[-6.0, -7.0, -8.0]]))
     strip = ls.morph_strip({"theta": ls.interpolate(a, b, 3, "theta")}, tile=32)
     tiles = strip[14:].reshape(32, 3, 32, 3).transpose(1, 0, 2, 3)
     for t in tiles:  # the splat (bright) is in every tile, not culled by the near plane
@@ -176,10 +175,11 @@ def _two_groups() -> tuple[Splats, Splats]:
     n = 120
 
     def scene(log_scale: list[float], colour: float, offset: float) -> Splats:
-        return Splats(torch.rand(n, 3, generator=g) + offset, torch.nn.functional.normalize(
-            torch.randn(n, 4, generator=g), dim=-1), torch.tensor(log_scale).expand(n, 3) + 0.05 * torch.randn(
-            n, 3, generator=g), torch.full((n,), 2.0), torch.full((n, 1, 3), colour) + 0.05 * torch.randn(
-            n, 1, 3, generator=g))
+        return Splats(means=torch.rand(n, 3, generator=g) + offset,
+                      quats=torch.nn.functional.normalize(torch.randn(n, 4, generator=g), dim=-1),
+                      log_scales=torch.tensor(log_scale).expand(n, 3) + 0.05 * torch.randn(n, 3, generator=g),
+                      opacity_logits=torch.full((n,), 2.0),
+                      sh=torch.full((n, 1, 3), colour) + 0.05 * torch.randn(n, 1, 3, generator=g))
 
     return scene([-3.0, -3.0, -3.0], 1.5, 0.0), scene([-2.0, -5.0, -7.0], -1.5, 10.0)
 
@@ -217,8 +217,7 @@ def test_perturb_is_relative_to_the_spread():
 
 def test_robustness_small_scene(codecs):
     s = gaussians(40, seed=4)
-    s = Splats(torch.randn(40, 3, generator=torch.Generator().manual_seed(5)), s.quats, s.log_scales - 2,
-               s.opacity_logits, s.sh)
+    s = s.replace(means=torch.randn(40, 3, generator=torch.Generator().manual_seed(5)), log_scales=s.log_scales - 2)
     cams = sf.orbit_cameras(s, 1, 32, 24)
     res = ls.robustness(codecs, s, cams, [0.0, 0.5], seed=0)
     assert res["sigmas"] == [0.0, 0.5] and res["views"] == 1

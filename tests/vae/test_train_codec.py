@@ -10,7 +10,6 @@ import torch
 from safetensors.torch import load_file
 
 from splatfield import vae
-from splatfield.splats import Splats
 from splatfield.vae.data import random_training_splats
 from splatfield.vae.losses import chamfer, kl_divergence
 from splatfield.vae.models import SFVAE, ParamVAE
@@ -120,7 +119,7 @@ def trained_dir(tmp_path_factory):
 def test_codec_chunking_and_latents_file(trained_dir, tmp_path):
     codec = vae.load(trained_dir, precision="float32")
     s = random_training_splats(50, 1, torch.Generator().manual_seed(2))
-    s = Splats(torch.randn(50, 3), s.quats, s.log_scales, s.opacity_logits, s.sh)
+    s = s.replace(means=torch.randn(50, 3))
     whole = codec.encode(s)
     codec.chunk_size = 7
     calls = []

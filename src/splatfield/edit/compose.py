@@ -22,7 +22,9 @@ def side_by_side(scenes: Sequence[Splats], normalise: bool = True, gap: float = 
     ``normalise``), so with ``gap >= 0`` their robust boxes do not overlap.
 
     Returns:
-        the merged splats (sum of N_i; SH zero-padded to the highest degree) and labels (sum of N_i,) int64.
+        the merged splats (sum of N_i; SH zero-padded to the highest degree; no extras: scenes from different
+        sources rarely share columns, and the labels say where each splat came from) and labels (sum of N_i,)
+        int64.
     """
     if len(scenes) == 0:
         raise ValueError("side_by_side needs at least one scene")
@@ -32,7 +34,7 @@ def side_by_side(scenes: Sequence[Splats], normalise: bool = True, gap: float = 
     for s in scenes:
         lo, hi = robust_bounds(s.means)
         centre = torch.as_tensor((lo + hi) / 2, dtype=s.dtype)
-        s = translate(s, -centre)
+        s = translate(s.without_extras(), -centre)
         if normalise:
             s = scale(s, 1.0 / max(float(np.max(hi - lo)), 1e-12))
         placed.append(s)

@@ -13,7 +13,7 @@ from ..splats import Splats
 
 
 def colour_by_label(splats: Splats, labels: Tensor, palette: Sequence[Sequence[float]] = PALETTE) -> Splats:
-    """The splats with SH degree 0 and the colour ``palette[label % len(palette)]`` (RGB in [0, 1]) each.
+    """The splats (extras kept) with SH degree 0 and the colour ``palette[label % len(palette)]`` (RGB in [0, 1]) each.
 
     Args:
         labels: (N,) non-negative integers.
@@ -24,5 +24,4 @@ def colour_by_label(splats: Splats, labels: Tensor, palette: Sequence[Sequence[f
     if len(labels) and int(labels.min()) < 0:
         raise ValueError("labels must be non-negative")
     colours = torch.tensor(palette, dtype=splats.dtype)[labels.cpu().long() % len(palette)].to(splats.device)
-    return Splats(means=splats.means, quats=splats.quats, log_scales=splats.log_scales,
-                  opacity_logits=splats.opacity_logits, sh=rgb_to_sh(colours)[:, None, :])
+    return splats.replace(sh=rgb_to_sh(colours)[:, None, :])

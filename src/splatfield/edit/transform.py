@@ -5,7 +5,7 @@ Convention:
       distance by ``f`` (> 0): means move away from the pivot and every standard deviation grows by ``f``
       (log-scales + log f), so the scene looks the same, only larger.
     - Rotations, opacities and SH are unchanged by both (a uniform scale and a translation do not turn any
-      direction), so view-dependent colour stays right.
+      direction), so view-dependent colour stays right; so are the extras (labels stay with their splats).
 """
 
 from __future__ import annotations
@@ -23,8 +23,7 @@ def translate(splats: Splats, offset: Sequence[float] | torch.Tensor) -> Splats:
     t = torch.as_tensor(offset, dtype=splats.dtype, device=splats.device)
     if t.shape != (3,) or not torch.isfinite(t).all():
         raise ValueError(f"offset must be a finite 3-vector, got {offset!r}")
-    return Splats(means=splats.means + t, quats=splats.quats, log_scales=splats.log_scales,
-                  opacity_logits=splats.opacity_logits, sh=splats.sh)
+    return splats.replace(means=splats.means + t)
 
 
 def scale(splats: Splats, factor: float, pivot: Sequence[float] | torch.Tensor = (0.0, 0.0, 0.0)) -> Splats:
@@ -34,5 +33,4 @@ def scale(splats: Splats, factor: float, pivot: Sequence[float] | torch.Tensor =
     p = torch.as_tensor(pivot, dtype=splats.dtype, device=splats.device)
     if p.shape != (3,) or not torch.isfinite(p).all():
         raise ValueError(f"pivot must be a finite 3-vector, got {pivot!r}")
-    return Splats(means=(splats.means - p) * factor + p, quats=splats.quats,
-                  log_scales=splats.log_scales + math.log(factor), opacity_logits=splats.opacity_logits, sh=splats.sh)
+    return splats.replace(means=(splats.means - p) * factor + p, log_scales=splats.log_scales + math.log(factor))

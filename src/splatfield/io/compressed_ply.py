@@ -163,7 +163,8 @@ def read(path: str | os.PathLike, device: str | torch.device = "cpu", dtype: tor
 
     sh = _read_sh(data, header, n, path)
     sh[:, 0] = (rgb - 0.5) / C0
-    return Splats.from_numpy(means, quats, log_scales, opacity_logits, sh, device=device, dtype=dtype)
+    return Splats.from_numpy(means=means, quats=quats, log_scales=log_scales, opacity_logits=opacity_logits, sh=sh,
+                             device=device, dtype=dtype)
 
 
 def _read_sh(data: bytes, header: PlyHeader, n: int, path: str) -> np.ndarray:

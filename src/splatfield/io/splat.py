@@ -70,7 +70,7 @@ def read(path: str | os.PathLike, device: str | torch.device = "cpu", dtype: tor
     quats = (records["rotation"].astype(np.float32) - 128.0) / 128.0
     quats[~quats.any(axis=1)] = (1.0, 0.0, 0.0, 0.0)
     quats /= np.linalg.norm(quats, axis=1, keepdims=True)
-    splats = Splats.from_numpy(means, quats, log_scales, opacity_logits, sh_dc)
+    splats = Splats.from_numpy(means=means, quats=quats, log_scales=log_scales, opacity_logits=opacity_logits, sh=sh_dc)
     try:
         splats.validate()
     except SplatValidationError as e:

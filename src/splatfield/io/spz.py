@@ -357,7 +357,8 @@ def read(
     sh[:, 1:] = stored[:, : sh.shape[1] - 1]
     if frame == "rdf":
         means, quats, sh = flip_frame(means, quats, sh)
-    return Splats.from_numpy(means, quats, log_scales, opacity_logits, sh, device=device, dtype=dtype)
+    return Splats.from_numpy(means=means, quats=quats, log_scales=log_scales, opacity_logits=opacity_logits, sh=sh,
+                             device=device, dtype=dtype)
 
 
 # ---------------------------------------------------------------------------------------------- writing

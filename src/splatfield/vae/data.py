@@ -94,8 +94,9 @@ def random_training_splats(
     idx = torch.randint(len(pool), (n_pool,), generator=generator)
     real = pool[idx].to("cpu", torch.float32).with_sh_degree(sh_degree)
     # Real opacity logits may be +-inf (opacity exactly 1 or 0): clamp to the synthetic range's scale.
-    real = Splats(torch.zeros(n_pool, 3), torch.nn.functional.normalize(real.quats, dim=-1),
-                  real.log_scales, real.opacity_logits.clamp(-20.0, 20.0), real.sh)
+    # Built afresh, without the pool's extras, which the synthetic half lacks and training does not use.
+    real = Splats(means=torch.zeros(n_pool, 3), quats=torch.nn.functional.normalize(real.quats, dim=-1),
+                  log_scales=real.log_scales, opacity_logits=real.opacity_logits.clamp(-20.0, 20.0), sh=real.sh)
     mixed = Splats.concat([synthetic, real])
     # Shuffle so BatchNorm statistics never see a batch split into two populations by position.
     return mixed[torch.randperm(n, generator=generator)]

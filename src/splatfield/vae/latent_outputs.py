@@ -41,7 +41,7 @@ def write_robustness(result: Mapping, names: Sequence[str], out_dir: str | os.Pa
 
 def scene_morph_strip(a: Splats, b: Splats, codecs: Mapping[str, VAECodec], steps: int, tile: int) -> np.ndarray:
     """Whole scenes ``a`` -> ``b`` morphing (every splat), one row per method, framed on both together."""
-    cam = orbit_cameras(Splats.concat([a, b]), 1, tile, tile)[0]
+    cam = orbit_cameras(Splats.concat([a.without_extras(), b.without_extras()]), 1, tile, tile)[0]
     frames = {name: interpolate(a, b, steps, "latent", codec) for name, codec in codecs.items()}
     frames.update({m: interpolate(a, b, steps, m) for m in ("theta", "theta_linear")})
     return morph_strip(frames, camera=cam, index=None)

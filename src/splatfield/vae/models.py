@@ -336,7 +336,7 @@ class ParamVAE(nn.Module):
         else:
             logit = rep[:, 7] * 5.0
         sh = rep[:, 8:].reshape(len(rep), self.n_sh, 3)
-        return Splats(centers, q, log_scales, logit, sh)
+        return Splats(means=centers, quats=q, log_scales=log_scales, opacity_logits=logit, sh=sh)
 
     # --------------------------------------------------------------------------- VAE
     def encode(self, rep: Tensor) -> tuple[Tensor, Tensor]:

@@ -219,8 +219,7 @@ def _field_cloud(splats: Splats, n_points: int) -> Tensor:
 
 
 def _zero_centred(splats: Splats) -> Splats:
-    return Splats(torch.zeros_like(splats.means), splats.quats, splats.log_scales, splats.opacity_logits,
-                  splats.sh)
+    return splats.replace(means=torch.zeros_like(splats.means))
 
 
 def batch_losses(model: SFVAE | ParamVAE, splats: Splats, config: TrainConfig,
@@ -578,7 +577,8 @@ def _load_pool(paths: list[str]) -> Splats | None:
         return None
     from ..io import load
 
-    return Splats.concat([load(p).to("cpu", torch.float32) for p in paths])
+    # without their extras: files from different tools carry different columns, which training does not use
+    return Splats.concat([load(p).without_extras().to("cpu", torch.float32) for p in paths])
 
 
 # ------------------------------------------------------------------------------------------ train
