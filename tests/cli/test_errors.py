@@ -160,8 +160,11 @@ def test_convert_to_splat_says_what_was_written_and_warns_once(tmp_path, capsys)
 def test_convert_shared_sh3_scene_to_splat(shared_scene, tmp_path, capsys):
     capsys.readouterr()
     assert main(["convert", str(shared_scene("fruit_drops_sh3.ply")), str(tmp_path / "f.splat")]) == 0
-    warning, summary = capsys.readouterr().err.strip().splitlines()
-    assert warning.startswith("warning: ") and summary.endswith(": 4,721 splats, SH degree 0")
+    *lines, summary = capsys.readouterr().err.strip().splitlines()
+    assert summary.endswith(": 4,721 splats, SH degree 0")
+    # .splat holds neither the file's `transform` column nor SH bands 1-3: one line each
+    assert len(lines) == 2 and all(line.startswith("warning: ") for line in lines)
+    assert lines[0].endswith("cannot store per-splat extras; dropped: transform")
 
 
 def test_empty_scene_renders_and_compares(tmp_path, capsys):
