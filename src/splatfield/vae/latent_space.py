@@ -292,10 +292,7 @@ def random_pairs(splats: Splats, n: int, seed: int = 0, centred: bool = True) ->
     j = (i + torch.randint(1, len(splats), (n,), generator=g)) % len(splats)  # j != i
     a, b = splats[i], splats[j]
     if centred:
-        a = Splats(means=torch.zeros_like(a.means), quats=a.quats, log_scales=a.log_scales,
-                   opacity_logits=a.opacity_logits, sh=a.sh)
-        b = Splats(means=torch.zeros_like(b.means), quats=b.quats, log_scales=b.log_scales,
-                   opacity_logits=b.opacity_logits, sh=b.sh)
+        a, b = a.replace(means=torch.zeros_like(a.means)), b.replace(means=torch.zeros_like(b.means))
     return a, b
 
 
@@ -455,16 +452,14 @@ def reparameterisations(splats: Splats) -> dict[str, Splats]:
 
     def make(r: Tensor, log_scales: Tensor, negate: bool = False) -> Splats:
         q = rotmat_to_quat(r).to(splats.dtype)
-        return Splats(means=splats.means, quats=-q if negate else q, log_scales=log_scales,
-                      opacity_logits=splats.opacity_logits, sh=splats.sh)
+        return splats.replace(quats=-q if negate else q, log_scales=log_scales)
 
     cyc = [1, 2, 0]
     cycled = rot[..., cyc]
     swapped = torch.stack([rot[..., 1], rot[..., 0], -rot[..., 2]], -1)
     flip = torch.tensor([-1.0, -1.0, 1.0], dtype=rot.dtype)
     return {
-        "negate_quat": Splats(means=splats.means, quats=-splats.unit_quats, log_scales=ls,
-                              opacity_logits=splats.opacity_logits, sh=splats.sh),
+        "negate_quat": splats.replace(quats=-splats.unit_quats),
         "cycle_axes": make(cycled, ls[:, cyc]),
         "swap_axes": make(swapped, ls[:, [1, 0, 2]]),
         "flip_axes": make(rot * flip, ls),
@@ -556,8 +551,7 @@ def generate(
         raise LatentSpaceError(f"centers must have shape ({n}, 3), got {tuple(centers.shape)}")
     z = torch.randn(n, codec.latent_dim, generator=torch.Generator().manual_seed(seed))
     out = codec.decode(Latents(centers, ls, z, codec.sh_degree, codec.model_id))
-    out = Splats(means=out.means, quats=out.unit_quats, log_scales=out.log_scales,
-                 opacity_logits=out.opacity_logits.clamp(-LOGIT_CLAMP, LOGIT_CLAMP), sh=out.sh)
+    out = out.replace(quats=out.unit_quats, opacity_logits=out.opacity_logits.clamp(-LOGIT_CLAMP, LOGIT_CLAMP))
     bad = [f for f, t in out.tensors().items() if not torch.isfinite(t).all()]
     if bad:
         raise LatentSpaceError(f"the decoder produced non-finite {', '.join(bad)}")
