@@ -10,11 +10,13 @@ import torch
 
 from splatfield.geometry import (
     canonical_rotation,
+    from_smallest_three,
     orthogonal_polar_factor,
     quat_to_rotmat,
     quat_to_rotmat_into,
     rotmat_to_quat,
     slerp,
+    smallest_three,
 )
 
 
@@ -115,3 +117,19 @@ def test_canonical_rotation_same_ellipsoid_and_unique():
     rot[:, :, 1] *= -1
     q2, ls2 = canonical_rotation(-rotmat_to_quat(rot), s.log_scales[:, perm])
     assert torch.allclose(ls2, ls) and torch.allclose(q2, q, atol=1e-5)
+
+
+def test_smallest_three_drops_the_largest_made_positive_and_inverts():
+    q = np.array([[0.1, -0.9, 0.3, 0.2], [-0.8, 0.1, 0.1, 0.5], [0.0, 0.0, 0.0, 0.0], [2.0, 0.0, 0.0, 0.0]])
+    largest, rest = smallest_three(q)
+    assert largest.tolist() == [1, 0, 0, 0]  # a zero quaternion is the identity
+    unit = q[0] / np.linalg.norm(q[0])
+    np.testing.assert_allclose(rest[0], -unit[[0, 2, 3]])  # flipped so that the dropped -0.9 becomes positive
+    np.testing.assert_allclose(rest[2], [0.0, 0.0, 0.0])
+    qs = np.random.default_rng(0).normal(size=(500, 4))
+    largest, rest = smallest_three(qs)
+    assert np.abs(rest).max() <= 1 / np.sqrt(2) + 1e-12
+    back = from_smallest_three(largest, rest)
+    unit = qs / np.linalg.norm(qs, axis=-1, keepdims=True)
+    np.testing.assert_allclose(np.abs((back * unit).sum(-1)), 1.0, atol=1e-12)  # the same rotation (+-q)
+

@@ -159,3 +159,41 @@ def canonical_rotation(quats: Tensor, log_scales: Tensor) -> tuple[Tensor, Tenso
     best = cands[..., 0].abs().argmax(-1)
     q = cands.gather(-2, best[:, None, None].expand(-1, 1, 4)).squeeze(-2)
     return torch.where(q[:, :1] < 0, -q, q), sorted_ls
+
+
+def smallest_three(quats: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The "smallest three" split of quaternions that compressed formats store (SPZ v3+, compressed PLY, SOG).
+
+    Args:
+        quats: (N, 4) in any component order (the formats differ: wxyz or xyzw), any length; a zero
+            quaternion counts as the identity (1, 0, 0, 0) of that order.
+
+    Returns:
+        ``largest`` (N,) int64, the index of the largest-magnitude component, and ``rest`` (N, 3) float64, the
+        other three components of the unit quaternion in their order, signed so that the dropped largest one
+        is positive (q and -q are one rotation), so each lies in [-1/sqrt(2), 1/sqrt(2)].
+    """
+    quats = np.asarray(quats, dtype=np.float64)
+    norm = np.sqrt((quats * quats).sum(-1, keepdims=True))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q = np.where(norm > 0, quats * (1.0 / norm), np.array([1.0, 0.0, 0.0, 0.0]))
+    largest = np.abs(q).argmax(-1)
+    rows = np.arange(len(q))
+    q = np.where(q[rows, largest, None] < 0, -q, q)
+    others = np.arange(3)[None, :] + (largest[:, None] <= np.arange(3)[None, :])  # indices skipping the largest
+    return largest, q[rows[:, None], others]
+
+
+def from_smallest_three(largest: np.ndarray, rest: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`smallest_three`: (N,) indices and (N, 3) components -> (N, 4) unit quaternions, the
+    dropped component restored as sqrt(1 - |rest|^2) (clamped at 0 for quantised input)."""
+    largest = np.asarray(largest, dtype=np.int64)
+    rest = np.asarray(rest, dtype=np.float64)
+    largest_value = np.sqrt(np.maximum(0.0, 1.0 - (rest * rest).sum(-1)))
+    quats = np.empty((len(largest), 4))
+    rows = np.arange(len(largest))
+    for j in range(4):
+        # component j is the largest one, or the j-th (j-1-th past the largest) of the rest
+        quats[:, j] = np.where(largest == j, largest_value, rest[rows, np.minimum(j - (largest < j), 2)])
+    return quats
+

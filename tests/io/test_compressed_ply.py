@@ -13,6 +13,7 @@ import splatfield as sf
 from splatfield.errors import SplatFormatError
 from splatfield.example import random_splats
 from splatfield.io import compressed_ply
+from splatfield.morton import morton_order
 from splatfield.sh import C0
 from splatfield.splats import Splats
 
@@ -106,7 +107,7 @@ def test_round_trip_within_quantisation_bounds(tmp_path, morton):
     path = tmp_path / "r.compressed.ply"
     compressed_ply.write(s, path, morton=morton)
     r = compressed_ply.read(path, dtype=torch.float64)
-    order = compressed_ply.morton_order(s.means.numpy().astype(np.float64)) if morton else np.arange(len(s))
+    order = morton_order(s.means.numpy().astype(np.float64)) if morton else np.arange(len(s))
     e = s[torch.from_numpy(order)].to(dtype=torch.float64).numpy()
     m = r.numpy()
     # an 11-10-11 word quantises a chunk's range into 2047 / 1023 / 2047 steps: error <= half a step
@@ -135,14 +136,6 @@ def test_morton_order_makes_chunks_compact(tmp_path):
     # of the points, though its boxes straddle octree cells
     volume = lambda x: _chunk_ranges(x.means.numpy()).prod(-1).mean()  # noqa: E731
     assert volume(m) < volume(k) / 4
-
-
-def test_morton_order_is_a_z_curve():
-    # the 8 corners of a cube sort as (x, y, z) bits interleaved with x lowest
-    corners = np.array([[x, y, z] for z in (0, 1) for y in (0, 1) for x in (0, 1)], dtype=np.float64)
-    rng = np.random.default_rng(0)
-    perm = rng.permutation(8)
-    assert (perm[compressed_ply.morton_order(corners[perm])] == np.arange(8)).all()
 
 
 def test_opacity_one_and_zero(tmp_path):

@@ -20,6 +20,7 @@ import zstandard
 
 from splatfield.example import random_splats
 from splatfield.io import compressed_ply, ply, spz
+from splatfield.morton import morton_order
 from splatfield.sh import C0
 from splatfield.splats import Splats
 
@@ -222,7 +223,7 @@ def test_splat_transform_files_read_and_match_our_encoding(tmp_path, splat_trans
 
     # and our readers read splat-transform's files back to the splats, within quantisation error
     r = compressed_ply.read(tmp_path / "st.compressed.ply", dtype=torch.float64)
-    order = torch.from_numpy(compressed_ply.morton_order(s.means.double().numpy()))
+    order = torch.from_numpy(morton_order(s.means.double().numpy()))
     _compare(r.numpy(), s[order], _CASES["compressed_ply"][3] | {"means": 2e-3})
     r = spz.read(tmp_path / "st.spz", frame="as_stored", dtype=torch.float64)
     _compare(r.numpy(), s, _CASES["spz_v4"][3])

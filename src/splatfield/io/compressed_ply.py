@@ -34,6 +34,8 @@ import torch
 
 from .._atomic import atomic_write
 from ..errors import SplatFormatError
+from ..geometry import from_smallest_three, smallest_three
+from ..morton import morton_order
 from ..sh import C0, num_sh_coeffs
 from ..splats import Splats
 from ._plyheader import PlyHeader, read_header
@@ -78,15 +80,7 @@ def _decode_unorm3(words: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndar
 def _decode_rotation(words: np.ndarray) -> np.ndarray:
     """Smallest-three packed words (N,) -> (N, 4) unit quaternions (w, x, y, z)."""
     rest = np.stack([(_unorm(words, s, 10) - 0.5) / _ROT_NORM for s in (20, 10, 0)], axis=-1)
-    largest_value = np.sqrt(np.maximum(0.0, 1.0 - (rest * rest).sum(-1)))
-    largest = (words >> np.uint32(30)).astype(np.int64)
-    quats = np.empty((len(words), 4))
-    # component j of the quaternion is the largest one, or the j-th (j-1-th after the largest) of the rest
-    for j in range(4):
-        quats[:, j] = np.where(
-            largest == j, largest_value, rest[np.arange(len(words)), np.minimum(j - (largest < j), 2)]
-        )
-    return quats
+    return from_smallest_three((words >> np.uint32(30)).astype(np.int64), rest)
 
 
 def _alpha_to_logit(alpha: np.ndarray) -> np.ndarray:
@@ -192,53 +186,6 @@ def _read_sh(data: bytes, header: PlyHeader, n: int, path: str) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------------- writing
-def _spread_bits(v: np.ndarray) -> np.ndarray:
-    """Insert two zero bits between each of the low 10 bits of v (for 3-d Morton codes)."""
-    v = v.astype(np.uint32) & np.uint32(0x3FF)
-    for shift, mask in ((16, 0xFF0000FF), (8, 0x0300F00F), (4, 0x030C30C3), (2, 0x09249249)):
-        v = (v ^ (v << np.uint32(shift))) & np.uint32(mask)
-    return v
-
-
-def _morton_codes(xyz: np.ndarray) -> np.ndarray | None:
-    """30-bit Morton codes of points quantised to 1024 cells per axis of their box; None if degenerate."""
-    if len(xyz) == 0:
-        return None
-    lo, hi = xyz.min(0), xyz.max(0)
-    extent = hi - lo
-    if not np.isfinite(extent).all() or not extent.any():
-        return None
-    with np.errstate(divide="ignore"):
-        mul = np.where(extent == 0, 0.0, 1024.0 / extent)
-    cells = np.minimum(1023.0, (xyz - lo) * mul).astype(np.uint32)
-    x, y, z = (_spread_bits(cells[:, i]) for i in range(3))
-    return (z << np.uint32(2)) + (y << np.uint32(1)) + x
-
-
-def morton_order(xyz: np.ndarray) -> np.ndarray:
-    """Permutation sorting points (N, 3) into Morton order, splat-transform's way.
-
-    Codes use 10 bits per axis over the points' box; the sort is stable, and any run of more than 256 points
-    sharing one code is re-sorted by codes computed over that run's own box.
-    """
-    order = np.arange(len(xyz))
-    pending = [(0, len(xyz))]
-    while pending:
-        start, end = pending.pop()
-        segment = order[start:end]
-        codes = _morton_codes(xyz[segment])
-        if codes is None:
-            continue
-        perm = np.argsort(codes, kind="stable")
-        order[start:end] = segment[perm]
-        codes = codes[perm]
-        cuts = np.flatnonzero(np.diff(codes)) + 1
-        run_starts, run_ends = np.r_[0, cuts], np.r_[cuts, len(codes)]
-        big = run_ends - run_starts > CHUNK_SIZE
-        pending.extend(zip((start + run_starts[big]).tolist(), (start + run_ends[big]).tolist(), strict=True))
-    return order
-
-
 def _normalize(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """x mapped to [0, 1] within [lo, hi], with the writer's rules for values at or past the ends."""
     rng = hi - lo
@@ -264,19 +211,11 @@ def _pack_111011(t: np.ndarray) -> np.ndarray:
 
 
 def _pack_rotation(quats: np.ndarray) -> np.ndarray:
-    """(N, 4) quaternions (w, x, y, z) -> smallest-three uint32 words."""
-    norm = np.sqrt((quats * quats).sum(-1, keepdims=True))
-    # a zero quaternion has no rotation; store the identity rather than dividing by zero
-    with np.errstate(divide="ignore", invalid="ignore"):
-        q = np.where(norm > 0, quats * (1.0 / norm), np.array([1.0, 0.0, 0.0, 0.0]))
-    largest = np.abs(q).argmax(-1)
-    rows = np.arange(len(q))
-    q = np.where(q[rows, largest, None] < 0, -q, q)
+    """(N, 4) quaternions (w, x, y, z) -> smallest-three uint32 words (a zero quaternion stores the identity)."""
+    largest, rest = smallest_three(quats)
     words = largest.astype(np.uint32)
     for k in range(3):
-        # the k-th component other than the largest
-        j = k + (largest <= k)
-        words = (words << np.uint32(10)) | _pack_unorm(q[rows, j] * _ROT_NORM + 0.5, 10)
+        words = (words << np.uint32(10)) | _pack_unorm(rest[:, k] * _ROT_NORM + 0.5, 10)
     return words
 
 
@@ -366,4 +305,4 @@ def write(splats: Splats, path: str | os.PathLike, morton: bool = True) -> None:
         f.write(sh_bytes.tobytes())
 
 
-__all__ = ["CHUNK_SIZE", "read", "write", "morton_order"]
+__all__ = ["CHUNK_SIZE", "read", "write"]

@@ -48,6 +48,7 @@ import zstandard
 
 from .._atomic import atomic_write
 from ..errors import DataLossWarning, FormatRangeError, SplatFormatError
+from ..geometry import from_smallest_three, smallest_three
 from ..sh import num_sh_coeffs
 from ..splats import Splats
 from ._writing import checked_for_writing, warn_extras_dropped
@@ -295,16 +296,11 @@ def _decode_rotations(raw: bytes, n: int, version: int) -> np.ndarray:
         w = np.sqrt(np.maximum(0.0, 1.0 - (xyz * xyz).sum(-1)))
         return np.concatenate([w[:, None], xyz], axis=-1)
     words = np.frombuffer(raw, dtype="<u4").astype(np.uint32)
-    largest = words >> np.uint32(30)
-    q = np.zeros((n, 4))
-    # the smaller components are packed from component 0 at the top down to 3 at the bottom
-    for i in range(3, -1, -1):
-        here = largest != i
-        mag = (words & np.uint32(0x1FF)).astype(np.float64) * (_SQRT1_2 / 0x1FF)
-        negative = (words >> np.uint32(9)) & np.uint32(1)
-        q[:, i] = np.where(here, np.where(negative == 1, -mag, mag), 0.0)
-        words = np.where(here, words >> np.uint32(10), words)
-    q[np.arange(n), largest] = np.sqrt(np.maximum(0.0, 1.0 - (q * q).sum(-1)))
+    # the three smaller components, 1 sign + 9 magnitude bits each, the first one (lowest index) at the top
+    fields = [words >> np.uint32(10 * (2 - k)) for k in range(3)]
+    rest = np.stack([np.where((f >> np.uint32(9)) & np.uint32(1) == 1, -1.0, 1.0)
+                     * (f & np.uint32(0x1FF)).astype(np.float64) * (_SQRT1_2 / 0x1FF) for f in fields], axis=-1)
+    q = from_smallest_three((words >> np.uint32(30)).astype(np.int64), rest)  # (x, y, z, w)
     return q[:, [3, 0, 1, 2]]
 
 
@@ -413,14 +409,11 @@ def _encode_rotations(quats: np.ndarray, version: int) -> bytes:
     if version < 3:
         xyz = q[:, :3] * np.where(q[:, 3:] < 0, -127.5, 127.5) + 127.5
         return _to_uint8(xyz).tobytes()
-    largest = np.abs(q).argmax(-1)
-    negate = q[np.arange(len(q)), largest] < 0
+    largest, rest = smallest_three(q)
     words = largest.astype(np.uint32)
-    for i in range(4):
-        here = largest != i
-        negbit = ((q[:, i] < 0) ^ negate).astype(np.uint32)
-        mag = np.minimum(np.floor(0x1FF * (np.abs(q[:, i]) / _SQRT1_2) + 0.5), 0x1FF).astype(np.uint32)
-        words = np.where(here, (words << np.uint32(10)) | (negbit << np.uint32(9)) | mag, words)
+    for k in range(3):
+        mag = np.minimum(np.floor(0x1FF * (np.abs(rest[:, k]) / _SQRT1_2) + 0.5), 0x1FF).astype(np.uint32)
+        words = (words << np.uint32(10)) | ((rest[:, k] < 0).astype(np.uint32) << np.uint32(9)) | mag
     return words.astype("<u4").tobytes()
 
 
