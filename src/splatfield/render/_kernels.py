@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 from numba import njit, prange
 
@@ -108,6 +107,8 @@ def bin_tiles(rects, width, height):
     Returns:
         offsets: (n_tiles + 1,) int64 start of each tile's list in ``ids``.
         ids: (n_isect,) int32 ranks.
+        starts: (M + 1,) int64 start of each Gaussian's run in the Gaussian-major (rank, then tile row,
+            then tile column) order of the same intersections; :func:`gaussian_major_slot` indexes it.
     """
     m = rects.shape[0]
     tiles_x = (width + TILE - 1) // TILE
@@ -138,7 +139,7 @@ def bin_tiles(rects, width, height):
             t = tile_of[j]
             ids[cursor[t]] = k
             cursor[t] += 1
-    return offsets, ids
+    return offsets, ids, starts
 
 
 def tile_stride(n_tiles: int) -> int:
@@ -265,50 +266,81 @@ def rasterize_forward(packed, rects, offsets, ids, width, height, background, st
     return rgb, depth, t_final, n_last, tile_blends
 
 
+@njit(cache=True, inline="always")
+def gaussian_major_slot(rects, starts, k, tile, tiles_x):
+    """Index of the (Gaussian k, tile) intersection in the Gaussian-major order of :func:`bin_tiles`
+    (each Gaussian's tiles row by row), computed from its pixel box instead of stored per intersection."""
+    tx0 = rects[k, 0] // TILE
+    ty0 = rects[k, 2] // TILE
+    nx = (rects[k, 1] - 1) // TILE - tx0 + 1
+    return starts[k] + (tile // tiles_x - ty0) * nx + (tile % tiles_x - tx0)
+
+
 @njit(parallel=True, cache=True)
-def rasterize_backward(packed, rects, offsets, ids, width, height, background, t_final, n_last,
-                       g_rgb, g_alpha, g_depth, n_threads, stride):
-    """Gradients of a loss w.r.t. each Gaussian's packed inputs, given those of the images.
+def rasterize_backward_pass(packed, rects, offsets, ids, starts, width, height, background, t_final, n_last,
+                            g_rgb, g_alpha, g_depth, stride, r0, r1, rows, cursor, state_t, state_b, order,
+                            out):
+    """One pass of the backward: gradients of the Gaussians of ranks [r0, r1), written to ``out``.
 
     Walks every pixel's contributors back to front (as the reference backward), recovering each
     Gaussian's transmittance T_i by division and keeping the weighted colour already composited
     behind it, B_i = sum_{j > i} c_j w_j, so that dC/dalpha_i = c_i T_i - B_i / (1 - alpha_i).
     The alpha image 1 - T_final and the background term T_final * bg both have
     d/dalpha_i = -+ T_final / (1 - alpha_i). Alpha is re-evaluated exactly as in the forward pass.
-    Each thread accumulates into its own slice of the result (no atomics); the caller sums the
-    slices. ``n_threads`` must be ``numba.get_num_threads()`` (read outside: inside a kernel it
-    would defeat ``cache=True``); ``stride`` as for :func:`rasterize_forward`.
+
+    Memory: each (tile, Gaussian) intersection gets its own row of ``rows`` (at its Gaussian-major
+    slot, minus ``starts[r0]``), so no two threads ever write the same row (no atomics and no
+    per-thread copies of the gradients); each Gaussian's rows are then summed in a fixed order, which
+    makes the result independent of the thread count and schedule. A pass covers only the ranks
+    [r0, r1), so ``rows`` needs ``starts[r1] - starts[r0]`` rows however many Gaussians there are. The
+    caller runs passes from the deepest ranks to the nearest; between passes each tile's per-pixel
+    recursion state (T and B) waits in ``state_t`` / ``state_b`` and ``cursor`` holds how far down its
+    list it got (-1: not started). With one pass (r0 = 0, r1 = M) those three may be empty.
 
     Args:
         g_rgb: (H, W, 3), g_alpha: (H, W), g_depth: (H, W) gradients of the loss.
-
-    Returns:
-        (n_threads, M, N_GRAD) partial gradients per thread, in rank order.
+        rows: (>= starts[r1] - starts[r0], N_GRAD) scratch; overwritten.
+        cursor: (n_tiles,) int32; state_t: (n_tiles * TILE^2,); state_b: (n_tiles * TILE^2, 4).
+        order: (M,) the input row of each rank; ``out[order[k]]`` receives rank k's gradient.
+        out: (n_input_rows, N_GRAD) zeros on entry; d/d(mx, my, a, b, c, opacity, r, g, b, depth) on exit.
     """
-    m = packed.shape[0]
     tiles_x = (width + TILE - 1) // TILE
     tiles_y = (height + TILE - 1) // TILE
     n_tiles = tiles_x * tiles_y
-    grads = np.zeros((n_threads, m, N_GRAD))
+    base = starts[r0]
+    for s in prange(starts[r1] - base):
+        for q in range(N_GRAD):
+            rows[s, q] = 0.0
+    keep_state = cursor.shape[0] > 0 and r0 > 0  # a later pass continues these tiles
     for i in prange(n_tiles):
         tile = _scattered_tile(i, n_tiles, stride)
-        tid = numba.get_thread_id()
         bx = (tile % tiles_x) * TILE
         by = (tile // tiles_x) * TILE
         ex = min(bx + TILE, width)
         ey = min(by + TILE, height)
+        start = offsets[tile]
+        fresh = cursor.shape[0] == 0 or cursor[tile] < 0
+        if fresh:
+            hi = 0  # the deepest list position any pixel of the tile blended, + 1
+            for py in range(by, ey):
+                for px in range(bx, ex):
+                    hi = max(hi, n_last[py, px])
+        else:
+            hi = cursor[tile]
+        lo = hi  # this pass covers list positions [lo, hi): the ranks in [r0, r1)
+        while lo > 0 and ids[start + lo - 1] >= r0:
+            lo -= 1
+        if lo == hi:
+            continue
         trans = np.ones(TILE * TILE)
         last = np.zeros(TILE * TILE, np.int32)
         gpix = np.zeros((TILE * TILE, 4))  # dL/d(r, g, b, depth) of the pixel
         g_final = np.zeros(TILE * TILE)  # T_final * (dL/dalpha_pixel - bg . dL/drgb)
         behind = np.zeros((TILE * TILE, 4))
-        max_last = 0
         for py in range(by, ey):
             for px in range(bx, ex):
                 li = (py - by) * TILE + (px - bx)
-                trans[li] = t_final[py, px]
                 last[li] = n_last[py, px]
-                max_last = max(max_last, last[li])
                 gpix[li, 0] = g_rgb[py, px, 0]
                 gpix[li, 1] = g_rgb[py, px, 1]
                 gpix[li, 2] = g_rgb[py, px, 2]
@@ -316,8 +348,14 @@ def rasterize_backward(packed, rects, offsets, ids, width, height, background, t
                 bg_dot = (background[0] * g_rgb[py, px, 0] + background[1] * g_rgb[py, px, 1]
                           + background[2] * g_rgb[py, px, 2])
                 g_final[li] = t_final[py, px] * (g_alpha[py, px] - bg_dot)
-        start = offsets[tile]
-        for jj in range(max_last - 1, -1, -1):
+                if fresh:
+                    trans[li] = t_final[py, px]
+                else:
+                    si = tile * TILE * TILE + li
+                    trans[li] = state_t[si]
+                    for q in range(4):
+                        behind[li, q] = state_b[si, q]
+        for jj in range(hi - 1, lo - 1, -1):
             k = ids[start + jj]
             mx, my = packed[k, P_MX], packed[k, P_MY]
             ca, cb, cc, o = packed[k, P_A], packed[k, P_B], packed[k, P_C], packed[k, P_O]
@@ -330,8 +368,8 @@ def rasterize_backward(packed, rects, offsets, ids, width, height, background, t
             for py in range(max(rects[k, 2], by), min(rects[k, 3], ey)):
                 dy = my - (py + 0.5)
                 row = (py - by) * TILE - bx
-                lo, hi = _row_span(packed, k, dy, x0, x1)
-                for px in range(lo, hi):
+                lo_x, hi_x = _row_span(packed, k, dy, x0, x1)
+                for px in range(lo_x, hi_x):
                     li = row + px
                     if jj >= last[li]:
                         continue
@@ -367,15 +405,28 @@ def rasterize_backward(packed, rects, offsets, ids, width, height, background, t
                     g_b -= g_pow * dx * dy
                     g_c -= g_pow * 0.5 * dy * dy
             if touched:
-                gk = grads[tid, k]
-                gk[0] += g_mx
-                gk[1] += g_my
-                gk[2] += g_a
-                gk[3] += g_b
-                gk[4] += g_c
-                gk[5] += g_o
-                gk[6] += g_r
-                gk[7] += g_g
-                gk[8] += g_bl
-                gk[9] += g_z
-    return grads
+                gk = rows[gaussian_major_slot(rects, starts, k, tile, tiles_x) - base]
+                gk[0] = g_mx
+                gk[1] = g_my
+                gk[2] = g_a
+                gk[3] = g_b
+                gk[4] = g_c
+                gk[5] = g_o
+                gk[6] = g_r
+                gk[7] = g_g
+                gk[8] = g_bl
+                gk[9] = g_z
+        if keep_state:
+            cursor[tile] = lo  # 0 marks the tile done
+        if keep_state and lo > 0:
+            for li in range(TILE * TILE):
+                si = tile * TILE * TILE + li
+                state_t[si] = trans[li]
+                for q in range(4):
+                    state_b[si, q] = behind[li, q]
+    # each rank owns one output row, summed in Gaussian-major order: deterministic
+    for k in prange(r0, r1):
+        dst = order[k]
+        for s in range(starts[k] - base, starts[k + 1] - base):
+            for q in range(N_GRAD):
+                out[dst, q] += rows[s, q]

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 import torch
 from torch import Tensor
@@ -33,6 +32,99 @@ def _np(t: Tensor, dtype: type = np.float64) -> np.ndarray:
     return np.ascontiguousarray(t.detach().numpy(), dtype=dtype)
 
 
+BACKWARD_MAX_ROWS = 1 << 20
+"""Gradient rows (one per tile-Gaussian intersection, ``N_GRAD`` float64 = 80 bytes each) that one
+backward pass may hold: 80 MiB. Scenes with more intersections take several passes."""
+
+_ROW_BYTES = K.N_GRAD * 8
+_STATE_BYTES_PER_TILE = K.TILE * K.TILE * 5 * 8 + 4  # T and B (4) per pixel, float64, + an int32 cursor
+
+
+@dataclass(frozen=True)
+class BackwardPlan:
+    """How :func:`rasterize_gaussians`' backward splits its work, and the scratch memory that takes.
+
+    Attributes:
+        bounds: (n_passes + 1,) rank boundaries; pass p covers ranks [bounds[p], bounds[p + 1]) and the
+            passes run from the last (deepest) to the first.
+        buffer_rows: rows of the gradient buffer, the most intersections any one pass covers.
+        n_tiles: tiles of the image.
+        n_intersections: (tile, Gaussian) pairs of the image, all passes together.
+    """
+
+    bounds: np.ndarray
+    buffer_rows: int
+    n_tiles: int
+    n_intersections: int
+
+    @property
+    def n_passes(self) -> int:
+        return len(self.bounds) - 1
+
+    @property
+    def scratch_nbytes(self) -> int:
+        """Bytes the backward allocates besides its (N, N_GRAD) result: the gradient rows, plus the
+        per-tile state carried between passes when there are several."""
+        state = self.n_tiles * _STATE_BYTES_PER_TILE if self.n_passes > 1 else 0
+        return self.buffer_rows * _ROW_BYTES + state
+
+
+def plan_backward(starts: np.ndarray, n_tiles: int, max_rows: int | None = None) -> BackwardPlan:
+    """Cut the ranks into passes of at most ``max_rows`` intersections each (default
+    :data:`BACKWARD_MAX_ROWS`); a Gaussian is never split, so a pass may reach ``n_tiles`` rows.
+
+    Args:
+        starts: (M + 1,) the Gaussian-major intersection offsets from ``bin_tiles``.
+        n_tiles: tiles of the image.
+    """
+    cap = BACKWARD_MAX_ROWS if max_rows is None else max_rows
+    if cap < 1:
+        raise ValueError(f"max_rows must be >= 1, got {cap}")
+    m = len(starts) - 1
+    bounds = [0]
+    while bounds[-1] < m:
+        lo = bounds[-1]
+        # the furthest rank boundary with starts[hi] - starts[lo] <= cap, at least one Gaussian
+        hi = int(np.searchsorted(starts, starts[lo] + cap, side="right")) - 1
+        bounds.append(min(max(hi, lo + 1), m))
+    b = np.asarray(bounds, np.int64)
+    rows = int(np.diff(starts[b]).max()) if m else 0
+    return BackwardPlan(b, rows, n_tiles, int(starts[-1]))
+
+
+def backward_scratch_bound(n_tiles: int, max_rows: int | None = None) -> int:
+    """The most scratch bytes (:attr:`BackwardPlan.scratch_nbytes`) the backward can need for an image
+    of ``n_tiles`` tiles: it depends on neither the number of Gaussians nor the number of threads."""
+    cap = BACKWARD_MAX_ROWS if max_rows is None else max_rows
+    return max(cap, n_tiles) * _ROW_BYTES + n_tiles * _STATE_BYTES_PER_TILE
+
+
+def _backward_buffers(plan: BackwardPlan) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Every scratch array of the backward (the kernels allocate nothing larger than a tile): the
+    gradient rows, and the tile cursor and T / B state (empty for a single pass, which needs none)."""
+    rows = np.empty((plan.buffer_rows, K.N_GRAD))
+    n_state = plan.n_tiles if plan.n_passes > 1 else 0
+    cursor = np.full(n_state, -1, np.int32)
+    state_t = np.empty(n_state * K.TILE * K.TILE)
+    state_b = np.empty((n_state * K.TILE * K.TILE, 4))
+    return rows, cursor, state_t, state_b
+
+
+def _rasterize_backward(kernel_inputs: tuple, starts: np.ndarray, order: np.ndarray, n_rows: int, stride: int,
+                        g_rgb: np.ndarray, g_alpha: np.ndarray, g_depth: np.ndarray) -> np.ndarray:
+    """(n_rows, N_GRAD) float64 gradients of the packed inputs, pass by pass (see :func:`plan_backward`)."""
+    packed, rects, offsets, ids, width, height, bg, t_final, n_last = kernel_inputs
+    plan = plan_backward(starts, len(offsets) - 1)
+    rows, cursor, state_t, state_b = _backward_buffers(plan)
+    out = np.zeros((n_rows, K.N_GRAD))
+    for p in range(plan.n_passes - 1, -1, -1):
+        K.rasterize_backward_pass(
+            packed, rects, offsets, ids, starts, width, height, bg, t_final, n_last, g_rgb, g_alpha, g_depth,
+            stride, int(plan.bounds[p]), int(plan.bounds[p + 1]), rows, cursor, state_t, state_b, order, out,
+        )
+    return out
+
+
 class _RasterizeCPU(torch.autograd.Function):
     @staticmethod
     def forward(ctx, means2d, conics, opacities, colors, depths, background, radii, width, height):
@@ -43,7 +135,7 @@ class _RasterizeCPU(torch.autograd.Function):
             width, height,
         )
         bg = _np(background)
-        offsets, ids = K.bin_tiles(rects, width, height)
+        offsets, ids, starts = K.bin_tiles(rects, width, height)
         stride = K.tile_stride(len(offsets) - 1)
         rgb, depth, t_final, n_last, tile_blends = K.rasterize_forward(
             packed, rects, offsets, ids, width, height, bg, stride
@@ -53,6 +145,7 @@ class _RasterizeCPU(torch.autograd.Function):
         ctx.stride = stride
         ctx.kernel_inputs = (packed, rects, offsets, ids, width, height, bg, t_final, n_last)
         ctx.order = order
+        ctx.starts = starts
         n_blends = torch.tensor(int(tile_blends.sum()))
         ctx.mark_non_differentiable(n_blends)
         ctx.dtype = background.dtype
@@ -64,12 +157,8 @@ class _RasterizeCPU(torch.autograd.Function):
 
     @staticmethod
     def backward(ctx, grad_rgb, grad_alpha, grad_depth, _grad_n):
-        partial = K.rasterize_backward(
-            *ctx.kernel_inputs, _np(grad_rgb), _np(grad_alpha), _np(grad_depth), numba.get_num_threads(),
-            ctx.stride,
-        )
-        grads = np.zeros((ctx.n_rows, K.N_GRAD))
-        grads[ctx.order] = partial.sum(0)
+        grads = _rasterize_backward(ctx.kernel_inputs, ctx.starts, ctx.order, ctx.n_rows, ctx.stride,
+                                    _np(grad_rgb), _np(grad_alpha), _np(grad_depth))
         g = torch.from_numpy(grads.astype(ctx.in_dtype, copy=False))
         grad_bg = None
         if ctx.needs_input_grad[5]:
