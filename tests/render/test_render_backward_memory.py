@@ -120,3 +120,19 @@ def test_gradients_independent_of_threads_and_passes(monkeypatch: pytest.MonkeyP
         # per-intersection rows summed in a fixed order: bit-identical, not merely close
         assert torch.equal(multi[name], want), name
         assert torch.equal(multi_pass[name], want), name
+
+
+def test_forward_arrays_are_released_by_the_backward() -> None:
+    """The rasteriser's per-Gaussian forward arrays (0.4 GB at 3M splats) go once its backward has run,
+    not when the graph dies, so they are not held while the projection's backward allocates."""
+    sp = overlapping_scene(200, seed=5).requires_grad_()
+    out = render(sp, CAM)
+    node = out.rgb.grad_fn
+    assert sum(t.numel() * t.element_size() for t in node.saved_tensors) > 0
+    out.rgb.sum().backward()
+    with pytest.raises(RuntimeError, match="freed"):
+        node.saved_tensors  # noqa: B018 - the access itself is the check
+    # and backing through it twice still works where the caller asks to keep the graph
+    out2 = render(sp, CAM)
+    first = torch.autograd.grad(out2.rgb.sum(), sp.means, retain_graph=True)[0]
+    assert torch.equal(torch.autograd.grad(out2.rgb.sum(), sp.means)[0], first)

@@ -143,9 +143,13 @@ class _RasterizeCPU(torch.autograd.Function):
         ctx.n_rows = means2d.shape[0]
         ctx.in_dtype = torch.empty(0, dtype=means2d.dtype).numpy().dtype
         ctx.stride = stride
-        ctx.kernel_inputs = (packed, rects, offsets, ids, width, height, bg, t_final, n_last)
-        ctx.order = order
-        ctx.starts = starts
+        ctx.size = (width, height)
+        ctx.bg = bg
+        # as saved tensors (sharing the arrays' memory), autograd frees them as soon as this backward has
+        # run, before the projection's backward allocates its gradients; ctx attributes would live on
+        # as long as the graph does (up to 0.4 GB for 3M splats)
+        ctx.save_for_backward(*(torch.from_numpy(a) for a in (packed, rects, offsets, ids, t_final, n_last, order,
+                                                               starts)))
         n_blends = torch.tensor(int(tile_blends.sum()))
         ctx.mark_non_differentiable(n_blends)
         ctx.dtype = background.dtype
@@ -157,12 +161,13 @@ class _RasterizeCPU(torch.autograd.Function):
 
     @staticmethod
     def backward(ctx, grad_rgb, grad_alpha, grad_depth, _grad_n):
-        grads = _rasterize_backward(ctx.kernel_inputs, ctx.starts, ctx.order, ctx.n_rows, ctx.stride,
+        packed, rects, offsets, ids, t_final, n_last, order, starts = (t.numpy() for t in ctx.saved_tensors)
+        kernel_inputs = (packed, rects, offsets, ids, *ctx.size, ctx.bg, t_final, n_last)
+        grads = _rasterize_backward(kernel_inputs, starts, order, ctx.n_rows, ctx.stride,
                                     _np(grad_rgb), _np(grad_alpha), _np(grad_depth))
         g = torch.from_numpy(grads.astype(ctx.in_dtype, copy=False))
         grad_bg = None
         if ctx.needs_input_grad[5]:
-            t_final = ctx.kernel_inputs[7]
             grad_bg = torch.from_numpy(np.einsum("hw,hwc->c", t_final, _np(grad_rgb))).to(ctx.dtype)
         return (g[:, 0:2], g[:, 2:5], g[:, 5], g[:, 6:9], g[:, 9], grad_bg, None, None, None)
 
