@@ -14,10 +14,11 @@ import torch
 import splatfield as sf
 from splatfield.errors import SplatFormatError, SplatValidationError
 from splatfield.example import random_splats
-from splatfield.io import compressed_ply, detect_format, file_info, ply, splat, spz
+from splatfield.io import compressed_ply, detect_format, file_info, ply, sog, splat, spz
 
-WRITERS = {"ply": ply.write, "compressed_ply": compressed_ply.write, "spz": spz.write, "splat": splat.write}
-EXT = {"ply": ".ply", "compressed_ply": ".compressed.ply", "spz": ".spz", "splat": ".splat"}
+WRITERS = {"ply": ply.write, "compressed_ply": compressed_ply.write, "spz": spz.write, "splat": splat.write,
+           "sog": sog.write}
+EXT = {"ply": ".ply", "compressed_ply": ".compressed.ply", "spz": ".spz", "splat": ".splat", "sog": ".sog"}
 
 
 def _with(s: sf.Splats, field: str, row: int, value: float) -> sf.Splats:
@@ -74,13 +75,14 @@ def test_empty_scene_round_trip(tmp_path, fmt, degree):
 
 def test_file_info_describes_what_was_written(tmp_path):
     s = random_splats(300, 2, seed=4)
-    for fmt in ("ply", "compressed_ply", "spz"):
+    for fmt in ("ply", "compressed_ply", "spz", "sog"):
         sf.save(s, tmp_path / f"a{EXT[fmt]}")
         info = file_info(tmp_path / f"a{EXT[fmt]}")
         assert (info.format, info.count, info.sh_degree) == (fmt, 300, 2)
     assert file_info(tmp_path / "a.spz").details == (
         "SPZ v4, positions with 12 fractional bits: 1/4,096-unit steps within +-2,048")
     assert str(file_info(tmp_path / "a.ply")) == "300 splats, SH degree 2"
+    assert file_info(tmp_path / "a.sog").details == "SOG v2 bundle, 256-entry SH palette"
     with pytest.warns(sf.errors.DataLossWarning):
         sf.save(s, tmp_path / "a.splat")
     assert file_info(tmp_path / "a.splat") == sf.io.FileInfo("splat", 300, 0)
@@ -101,20 +103,20 @@ def _splat_starting_with(path, magic: bytes, n: int = 4) -> sf.Splats:
     return s
 
 
-@pytest.mark.parametrize("magic", [b"ply\n", b"NGSP", b"\x1f\x8b\x08\x00"])
+@pytest.mark.parametrize("magic", [b"ply\n", b"NGSP", b"\x1f\x8b\x08\x00", b"PK\x03\x04"])
 def test_splat_file_whose_bytes_spell_another_magic_still_loads(tmp_path, magic):
     path = tmp_path / "odd.splat"
     s = _splat_starting_with(path, magic)
     assert detect_format(path) == "splat"
     assert torch.equal(sf.load(path).means, s.means)
     # named otherwise, the content decides and its reader reports the problem
-    renamed = tmp_path / ("odd.ply" if magic.startswith(b"ply") else "odd.spz")
+    renamed = tmp_path / {b"p": "odd.ply", b"N": "odd.spz", b"\x1f": "odd.spz", b"P": "odd.sog"}[magic[:1]]
     os.rename(path, renamed)
     with pytest.raises(SplatFormatError):
         sf.load(renamed)
 
 
-@pytest.mark.parametrize("fmt", ["ply", "compressed_ply", "spz"])
+@pytest.mark.parametrize("fmt", ["ply", "compressed_ply", "spz", "sog"])
 def test_real_file_misnamed_splat_is_read_by_its_content(tmp_path, fmt):
     s = random_splats(10, 0, seed=6)
     WRITERS[fmt](s, tmp_path / "real.splat")

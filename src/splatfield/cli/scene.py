@@ -27,7 +27,7 @@ from ._app import (
 
 @app.command()
 def info(
-    file: Annotated[Path, typer.Argument(help="A splat file (.ply, .compressed.ply, .spz, .splat).")],
+    file: Annotated[Path, typer.Argument(help="A splat file (.ply, .compressed.ply, .spz, .splat, .sog, meta.json).")],
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
     spz_frame: SpzFrameOption = SpzFrame.rdf,
 ) -> None:
@@ -72,7 +72,7 @@ def convert(
         help="Fraction bits of .spz positions (24-bit fixed point: steps of 2^-N within +-2^(23-N)); default 12, "
         "or fewer for scenes reaching beyond +-2048.")] = None,
 ) -> None:
-    """Convert between splat formats (.ply, .compressed.ply, .spz, .splat).
+    """Convert between splat formats (.ply, .compressed.ply, .spz, .splat, .sog or a SOG folder's meta.json).
 
     The summary line describes what the output file holds (a .splat file, for one, keeps SH degree 0 only).
 

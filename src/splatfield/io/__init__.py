@@ -2,7 +2,7 @@
 ``write(splats, path, **options)`` (atomic); :func:`load` and :func:`save` pick the module.
 
 Formats: ``ply`` (graphdeco-inria), ``compressed_ply`` (SuperSplat / PlayCanvas), ``spz`` (Niantic),
-``splat`` (antimatter15).
+``splat`` (antimatter15), ``sog`` (PlayCanvas SOG v2: a ``.sog`` bundle or a folder's ``meta.json``).
 """
 
 from .dispatch import FORMATS, FileInfo, detect_format, file_info, format_from_name, load, save

@@ -14,7 +14,7 @@ from ..errors import SplatFormatError
 from ..splats import Splats
 from ._plyheader import read_header
 
-FORMATS = ("ply", "compressed_ply", "spz", "splat")
+FORMATS = ("ply", "compressed_ply", "spz", "splat", "sog")
 
 
 def _module(fmt: str) -> ModuleType:
@@ -34,6 +34,8 @@ def format_from_name(path: str | os.PathLike) -> str | None:
     name = Path(path).name.lower()
     if name.endswith(".compressed.ply"):
         return "compressed_ply"
+    if name.endswith(".sog") or name == "meta.json":
+        return "sog"
     for ext, fmt in ((".ply", "ply"), (".spz", "spz"), (".splat", "splat")):
         if name.endswith(ext):
             return fmt
@@ -45,6 +47,8 @@ def _format_from_magic(head: bytes) -> str | None:
         return "compressed_ply" if _ply_header_is_compressed(head) else "ply"
     if head[:4] == b"NGSP" or head[:2] == b"\x1f\x8b":
         return "spz"
+    if head[:4] == b"PK\x03\x04":  # a ZIP: a SOG bundle (its reader says so if meta.json is missing)
+        return "sog"
     return None
 
 
@@ -53,8 +57,13 @@ def detect_format(path: str | os.PathLike) -> str:
 
     ``.splat`` files have no header, so the first float of one may spell another format's magic (``ply``,
     ``NGSP``, gzip's 1f 8b): a file named ``.splat`` is taken as ``.splat`` unless its header really is a
-    valid header of the format its magic names.
+    valid header of the format its magic names. A folder holding ``meta.json`` is a SOG scene (its folder form),
+    and so is a JSON file named ``meta.json``.
     """
+    if os.path.isdir(path):
+        if os.path.isfile(os.path.join(path, "meta.json")):
+            return "sog"
+        raise SplatFormatError(f"{path}: a folder, and it holds no meta.json (the folder form of SOG)")
     with open(path, "rb") as f:
         head = f.read(4096)
     by_name = format_from_name(path)
@@ -63,7 +72,7 @@ def detect_format(path: str | os.PathLike) -> str:
         if by_name == "splat" and not _has_valid_header(path, by_magic):
             return "splat"
         return by_magic
-    if by_name == "splat":
+    if by_name == "splat" or (by_name == "sog" and head.lstrip()[:1] == b"{"):
         return by_name
     if by_name is not None:
         raise SplatFormatError(f"{path}: content does not look like a {by_name} file (starts with {head[:8]!r})")
@@ -133,6 +142,8 @@ def file_info(path: str | os.PathLike, format: str | None = None) -> FileInfo:
         precision = (f"positions with {h.fractional_bits} fractional bits: {step}-unit steps within "
                      f"+-{1 << (23 - h.fractional_bits):,}") if h.version > 1 else "float16 positions"
         return FileInfo(fmt, h.count, h.sh_degree, f"SPZ v{h.version}, {precision}")
+    if fmt == "sog":
+        return FileInfo(fmt, *module.read_header(path))
     return FileInfo(fmt, module.record_count(path), 0)
 
 
@@ -152,7 +163,8 @@ def output_format(path: str | os.PathLike) -> str:
     fmt = format_from_name(path)
     if fmt is None:
         raise SplatFormatError(
-            f"{path}: cannot tell the format from the extension; use .ply, .compressed.ply, .spz or .splat"
+            f"{path}: cannot tell the format from the extension; "
+            "use .ply, .compressed.ply, .spz, .splat, .sog or meta.json"
         )
     return fmt
 
