@@ -48,6 +48,19 @@ def test_convert_keeps_count(example_ply, tmp_path, capsys, ext):
     assert run_json(capsys, ["info", str(dst), "--json"])["count"] == n
 
 
+def test_convert_to_and_from_sog(example_ply, tmp_path, capsys):
+    n = run_json(capsys, ["info", str(example_ply), "--json"])["count"]
+    for dst in (tmp_path / "out.sog", tmp_path / "folder" / "meta.json"):
+        assert main(["convert", str(example_ply), str(dst)]) == 0
+        info = run_json(capsys, ["info", str(dst), "--json"])
+        assert info["format"] == "sog" and info["count"] == n and info["sh_degree"] == 1
+        back = tmp_path / "back.ply"
+        assert main(["convert", str(dst), str(back)]) == 0
+        assert run_json(capsys, ["info", str(back), "--json"])["count"] == n
+    # the folder form converts from its folder too
+    assert main(["convert", str(tmp_path / "folder"), str(tmp_path / "from_folder.spz")]) == 0
+
+
 def test_convert_sh_degree(example_ply, tmp_path, capsys):
     dst = tmp_path / "sh3.ply"
     assert main(["convert", str(example_ply), str(dst), "--sh-degree", "3"]) == 0
