@@ -38,9 +38,9 @@ _BLOCK_CPU = 1 << 24
 _BLOCK_GPU = 1 << 26
 # Inverted-file search: the centroids grouped by a small k-means into GROUPS_PER_ROOT * sqrt(k) groups (1024
 # of 64 centroids for k = 65536), each point searching the PROBES groups nearest its own group's centre.
-# Chosen on samples of real SH-3 coefficients (the shared scenes' vectors plus noise): with 8 probes the
-# final error of 10 iterations matched exact Lloyd's (0.5% lower at 300k points and 16k centroids) with
-# about 900 candidates per point for 65536 centroids; doubling the probes did not lower it.
+# Chosen on samples of real SH-3 coefficients (the shared scenes' vectors plus noise), where the error after
+# 10 iterations matched exact Lloyd's and doubling the probes did not lower it; about 900 candidates per point
+# for 65536 centroids. tests/io/test_sog.py holds the error to within 2% of exact Lloyd's on clustered data.
 GROUPS_PER_ROOT = 4
 PROBES = 8
 _GROUP_ITERATIONS = 5  # Lloyd iterations grouping the first centroids...
@@ -362,7 +362,8 @@ def kmeans(
         exact: search nearest centroids exactly (True) or by the CPU inverted-file search of
             :class:`_InvertedFile` (False); None chooses exact on a GPU or when (distinct rows) x k is at most
             ``EXACT_PAIRS``.
-        progress: called as ``progress(done, total)`` after each of the ``iterations + 1`` assignments.
+        progress: called as ``progress(done, total)`` after each of the ``iterations + 1`` assignments (none
+            run when there are at most ``k`` distinct rows).
 
     Returns:
         ``(centroids, labels)``: (min(k, distinct rows), D) float32, and (N,) int64, on ``points``' device.
