@@ -50,6 +50,7 @@ def test_convert_keeps_count(example_ply, tmp_path, capsys, ext):
 
 def test_convert_to_and_from_sog(example_ply, tmp_path, capsys):
     n = run_json(capsys, ["info", str(example_ply), "--json"])["count"]
+    (tmp_path / "folder").mkdir()
     for dst in (tmp_path / "out.sog", tmp_path / "folder" / "meta.json"):
         assert main(["convert", str(example_ply), str(dst)]) == 0
         info = run_json(capsys, ["info", str(dst), "--json"])

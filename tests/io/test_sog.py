@@ -109,6 +109,7 @@ def test_small_alphabets_round_trip_exactly(tmp_path):
     sh = np.concatenate([dc[:, None], vectors[rng.integers(0, 12, n)]], axis=1)
     splats = Splats.from_numpy(means=means, quats=quats, log_scales=log_scales, opacity_logits=opacity_logits,
                                sh=sh)
+    (tmp_path / "a").mkdir()
     sog.write(splats, tmp_path / "a" / "meta.json")
     back = _arrays(sog.read(tmp_path / "a", dtype=torch.float64))
     src = _arrays(splats)
@@ -155,6 +156,13 @@ def test_writes_are_deterministic_and_atomic(tmp_path):
         sog.write(bad, tmp_path / "a.sog")
     assert (tmp_path / "a.sog").read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.sog", "b.sog"]
+
+
+def test_folder_form_needs_an_existing_folder(tmp_path):
+    for name in ("meta.json", "s.sog"):
+        with pytest.raises(FileNotFoundError, match="missing does not exist"):
+            sog.write(random_splats(10), tmp_path / "missing" / name)
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_atomic_write_files_leaves_targets_alone_on_failure(tmp_path):
@@ -241,6 +249,7 @@ def test_same_texels_and_codebooks_as_splat_transform(tmp_path, shared_scene, sp
     src = shared_scene("fruit_drops_sh3.ply")
     theirs, ours = tmp_path / "theirs", tmp_path / "ours"
     theirs.mkdir()
+    ours.mkdir()
     _convert(splat_transform, src, theirs / "meta.json")
     with pytest.warns(sf.errors.DataLossWarning, match="transform"):  # the PLY's extra column
         sog.write(sf.load(src), ours / "meta.json")
@@ -266,7 +275,7 @@ def test_same_texels_and_codebooks_as_splat_transform(tmp_path, shared_scene, sp
 @pytest.mark.parametrize("form", ["bundle", "folder"])
 def test_our_files_load_in_splat_transform(tmp_path, splat_transform, form):
     splats = random_splats(2500, sh_degree=3, seed=7, extent=3.0)
-    path = tmp_path / "s.sog" if form == "bundle" else tmp_path / "s" / "meta.json"
+    path = tmp_path / "s.sog" if form == "bundle" else tmp_path / "meta.json"
     sog.write(splats, path)
     _convert(splat_transform, path, tmp_path / "st.ply")
     _assert_same_decode(sog.read(path), sf.load(tmp_path / "st.ply", dtype=torch.float64))
@@ -296,6 +305,7 @@ def scene(tmp_path_factory) -> tuple[Path, Path]:
     folder = tmp_path_factory.mktemp("sog")
     splats = random_splats(600, sh_degree=2, seed=9)
     sog.write(splats, folder / "s.sog")
+    (folder / "dir").mkdir()
     sog.write(splats, folder / "dir" / "meta.json")
     return folder / "s.sog", folder / "dir"
 
@@ -310,7 +320,7 @@ def test_dispatch_detects_every_form(scene, tmp_path):
     sf.save(sf.load(bundle), tmp_path / "again.sog")
     assert detect_format(tmp_path / "again.sog") == "sog"
     (tmp_path / "empty").mkdir()
-    with pytest.raises(SplatFormatError, match="holds no meta.json"):
+    with pytest.raises(SplatFormatError, match="Is a directory, without the meta.json"):
         detect_format(tmp_path / "empty")
 
 

@@ -63,7 +63,7 @@ def detect_format(path: str | os.PathLike) -> str:
     if os.path.isdir(path):
         if os.path.isfile(os.path.join(path, "meta.json")):
             return "sog"
-        raise SplatFormatError(f"{path}: a folder, and it holds no meta.json (the folder form of SOG)")
+        raise SplatFormatError(f"{path}: Is a directory, without the meta.json of a SOG scene's folder form")
     with open(path, "rb") as f:
         head = f.read(4096)
     by_name = format_from_name(path)

@@ -273,10 +273,12 @@ def write(
 ) -> None:
     """Write ``splats`` as SOG: a bundled ``.sog`` ZIP, or the folder form when ``path`` ends in ``meta.json``.
 
-    The bundle is written atomically (a temporary file renamed over ``path``). The folder form creates the
-    folder if needed, writes every image and ``meta.json`` to temporary files, and only then renames them into
-    place, ``meta.json`` last: an error before the renames leaves the folder as it was; a crash during the
-    renames (a few milliseconds) can leave new images beside an older ``meta.json`` (write again to repair).
+    The folder (of the bundle, or the folder form's) must exist, as for every writer and splat-transform. The
+    bundle is written atomically (a temporary file renamed over ``path``). The folder form writes every image
+    and ``meta.json`` to temporary files and only then renames them into place, ``meta.json`` last: an error
+    before the renames leaves the folder as it was; a crash during the renames (milliseconds) can leave new
+    images beside an older ``meta.json`` (write again to repair); a hard kill before them leaves only hidden
+    ``.NAME.*.tmp`` files.
 
     Args:
         splats: the splats (validated; values taken as float32). The file's order is Morton order, not
@@ -291,11 +293,12 @@ def write(
         progress: ``progress(done, total)`` after each k-means pass; the k-means runs on ``splats.device``
             (a GPU, when the splats are there).
     """
+    folder = Path(path).parent
+    if not folder.is_dir():  # before the encoding, which can take minutes
+        raise FileNotFoundError(f"cannot write {path}: folder {folder} does not exist")
     files = encode(splats, sh_iterations, palette_size, seed, webp_quality, webp_method, progress)
     warn_extras_dropped(splats, path, "SOG")
     if is_folder_target(path):
-        folder = Path(path).parent
-        folder.mkdir(parents=True, exist_ok=True)
         files[Path(path).name] = files.pop(META)
         atomic_write_files(folder, files)
     else:
