@@ -26,11 +26,14 @@ optimal 1-D quantiser over all values of the attribute, and Lloyd's k-means of `
 centroids (``min(64, 2^floor(log2(N / 1024))) * 1024``) for ``sh_iterations`` iterations from random
 splats, its centroids' values then quantised by a third 256-entry codebook.
 
-Where this writer differs from splat-transform 3.7 (readers are unaffected; all give more accurate values):
-positions, quaternion components and opacity are rounded to the nearest code (splat-transform truncates);
-after the last k-means iteration every splat is labelled with its nearest final centroid; ``shN.count`` is the
-number of centroids stored; codebooks are written as the shortest decimals that give the same float32 (a
-smaller meta.json); ZIP members carry their sizes in the local headers (no data descriptors).
+Where this writer differs from splat-transform 3.7 (readers are unaffected; the first three give more accurate
+values): positions, quaternion components and opacity are rounded to the nearest code (splat-transform
+truncates); equal SH vectors are merged before the k-means (no more distinct vectors than palette entries: each
+its own centroid) and after the last iteration every splat is labelled with its nearest final centroid;
+WebP's ``exact`` mode keeps the colour codes of texels whose alpha is 0 (libwebp's default drops them);
+``shN.count`` is the number of centroids stored; codebooks are written as the shortest decimals that give the
+same float32 (a smaller meta.json); ZIP members carry their sizes in the local headers (no data descriptors);
+an empty scene gets 4 x 4 images (splat-transform cannot write one).
 
 Reading: alpha 255 and 0 in ``sh0.webp`` decode to opacity exactly 1 and 0 (logits +inf and -inf);
 splat-transform clamps them to 1 -/+ 1e-6. Only version 2 is read (version 1 files have no ``version``).
