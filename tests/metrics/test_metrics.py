@@ -17,15 +17,6 @@ from splatfield.metrics import LPIPS, LPIPSWeightsNotFound, image_metrics, lpips
 from splatfield.metrics.perceptual import default_weights_path, load_numpy_pickle
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """Small convolutions on a shared 2-core machine run far faster without intra-op threads."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 def _rand(shape, seed=0) -> torch.Tensor:
     return torch.rand(shape, generator=torch.Generator().manual_seed(seed), dtype=torch.float64)
 
