@@ -31,6 +31,7 @@ def orbit_cameras(
     elevation_degrees: float = 20.0,
     up: Sequence[float] = (0.0, -1.0, 0.0),
     distance_factor: float = 1.0,
+    azimuth_degrees: float = 0.0,
 ) -> list[Camera]:
     """``n`` cameras on a circle around the scene, each looking at its robust centre.
 
@@ -42,6 +43,7 @@ def orbit_cameras(
     Args:
         splats: a :class:`~splatfield.Splats` (or an (N, 3) array of centres).
         n: number of views (>= 1), evenly spaced in azimuth.
+        azimuth_degrees: azimuth of the first view (rings at several elevations can interleave).
     """
     if n < 1:
         raise ValueError(f"need at least one view, got {n}")
@@ -69,7 +71,7 @@ def orbit_cameras(
     el = math.radians(elevation_degrees)
     cams = []
     for i in range(n):
-        az = 2 * math.pi * i / n
+        az = 2 * math.pi * i / n + math.radians(azimuth_degrees)
         direction = math.cos(el) * (math.cos(az) * e1 + math.sin(az) * e2) + math.sin(el) * up_v
         eye = center + dist * direction
         cams.append(Camera.look_at(eye, center, up_v, width, height, fov_y_degrees, name=f"orbit_{i:03d}"))

@@ -2,7 +2,8 @@
 ``write(splats, path, **options)`` (atomic); :func:`load` and :func:`save` pick the module.
 
 Formats: ``ply`` (graphdeco-inria), ``compressed_ply`` (SuperSplat / PlayCanvas), ``spz`` (Niantic),
-``splat`` (antimatter15), ``sog`` (PlayCanvas SOG v2: a ``.sog`` bundle or a folder's ``meta.json``).
+``splat`` (antimatter15), ``sog`` (PlayCanvas SOG v2: a ``.sog`` bundle or a folder's ``meta.json``),
+``sfz`` (splatfield's compressed format; the codec is in splatfield.compress).
 """
 
 from .dispatch import FORMATS, FileInfo, detect_format, file_info, format_from_name, load, save

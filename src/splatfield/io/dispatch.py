@@ -14,7 +14,7 @@ from ..errors import SplatFormatError
 from ..splats import Splats
 from ._plyheader import read_header
 
-FORMATS = ("ply", "compressed_ply", "spz", "splat", "sog")
+FORMATS = ("ply", "compressed_ply", "spz", "splat", "sog", "sfz")
 
 
 def _module(fmt: str) -> ModuleType:
@@ -36,7 +36,7 @@ def format_from_name(path: str | os.PathLike) -> str | None:
         return "compressed_ply"
     if name.endswith(".sog") or name == "meta.json":
         return "sog"
-    for ext, fmt in ((".ply", "ply"), (".spz", "spz"), (".splat", "splat")):
+    for ext, fmt in ((".ply", "ply"), (".spz", "spz"), (".splat", "splat"), (".sfz", "sfz")):
         if name.endswith(ext):
             return fmt
     return None
@@ -49,6 +49,8 @@ def _format_from_magic(head: bytes) -> str | None:
         return "spz"
     if head[:4] == b"PK\x03\x04":  # a ZIP: a SOG bundle (its reader says so if meta.json is missing)
         return "sog"
+    if head[:4] == b"SFZ\x00":
+        return "sfz"
     return None
 
 
@@ -144,6 +146,11 @@ def file_info(path: str | os.PathLike, format: str | None = None) -> FileInfo:
         return FileInfo(fmt, h.count, h.sh_degree, f"SPZ v{h.version}, {precision}")
     if fmt == "sog":
         return FileInfo(fmt, *module.read_header(path))
+    if fmt == "sfz":
+        h = module.read_header(path)
+        how = h.settings.get("preset") or (f"target {h.settings['target_psnr']} dB" if h.settings.get("target_psnr")
+                                           else "fixed quality")
+        return FileInfo(fmt, h.count, h.sh_degree, f"sfz {h.codec} codec, {how}")
     return FileInfo(fmt, module.record_count(path), 0)
 
 
@@ -164,7 +171,7 @@ def output_format(path: str | os.PathLike) -> str:
     if fmt is None:
         raise SplatFormatError(
             f"{path}: cannot tell the format from the extension; "
-            "use .ply, .compressed.ply, .spz, .splat, .sog or meta.json"
+            "use .ply, .compressed.ply, .spz, .splat, .sog, meta.json or .sfz"
         )
     return fmt
 

@@ -6,10 +6,12 @@
 from __future__ import annotations
 
 from ._api import BACKENDS, RenderOutput, render
+from .contributions import contributions
 from .projection import Projected, project_gaussians
 from .rasterize import RasterOutput, rasterize_gaussians
 
 __all__ = [
-    "BACKENDS", "Projected", "RasterOutput", "RenderOutput", "project_gaussians", "rasterize_gaussians", "render",
+    "BACKENDS", "Projected", "RasterOutput", "RenderOutput", "contributions", "project_gaussians",
+    "rasterize_gaussians", "render",
 ]
 

@@ -1,0 +1,164 @@
+"""Design experiments of the .sfz codec on the validation scenes (benchmarks/validation_scenes.py) only.
+
+    python benchmarks/codec_design.py allocation   # each attribute's distortion and bits, others exact
+    python benchmarks/codec_design.py sweep        # PSNR / bytes over the quality knob, per scene
+
+Printed as markdown; docs/COMPRESSION.md quotes these tables with the command beside each.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from validation_scenes import validation_set  # noqa: E402
+
+import splatfield as sf  # noqa: E402
+from splatfield import metrics  # noqa: E402
+from splatfield.compress import codec, container  # noqa: E402
+
+ATTRS = {"positions": ("means",), "scales": ("log_scales",), "rotations": ("quats",),
+         "colors": ("sh0",), "opacities": ("opacity_logits",), "sh": ("shN",)}
+
+
+def _renders(s, cams):
+    with torch.no_grad():
+        return [sf.render(s, c).rgb.clamp(0, 1) for c in cams]
+
+
+def _mse(a, b):
+    return float(np.mean([float(((x - y) ** 2).mean()) for x, y in zip(a, b, strict=True)]))
+
+
+def _psnr(mse: float) -> float:
+    return -10 * np.log10(max(mse, 1e-12))
+
+
+def _mixed(original, pred, src, attr):
+    """The original splats (rows ``src``) with ``attr`` taken from ``pred``."""
+    o = original[torch.from_numpy(src)].to(dtype=torch.float32)
+    f = dict(means=o.means, quats=o.quats, log_scales=o.log_scales, opacity_logits=o.opacity_logits,
+             sh=o.sh[:, : pred.sh.shape[1]].clone())
+    if attr == "colors":
+        f["sh"][:, 0] = pred.sh[:, 0]
+    elif attr == "sh":
+        f["sh"][:, 1:] = pred.sh[:, 1:]
+    else:
+        name = ATTRS[attr][0]
+        f[name] = getattr(pred, name)
+    if attr != "sh" and pred.sh.shape[1] < o.sh.shape[1]:
+        f["sh"] = o.sh
+        if attr == "colors":
+            f["sh"][:, 0] = pred.sh[:, 0]
+    return sf.Splats(**f)
+
+
+def allocation(args) -> None:
+    scenes = validation_set(small=True)
+    print("| scene | q | attribute | bits/splat | PSNR of this attribute alone (dB) |")
+    print("|---|---|---|---|---|")
+    for name, scene in scenes.items():
+        a = codec.analyse(scene, codec.Settings(prune=False, views=12, view_width=320, view_height=240))
+        cams = sf.orbit_cameras(scene, 4, 480, 360)
+        for q in args.q:
+            qs = codec.quantize(a, q)
+            pred = codec.dequantize(qs)
+            # the reference: the same splats unquantised (opacities quantised to 0 drop splats: not measured here)
+            ref = _renders(a.splats[torch.from_numpy(qs.source)].to(dtype=torch.float32), cams)
+            sizes = dict(codec.to_streams(qs))
+            for attr in ATTRS:
+                if attr == "sh" and scene.sh_degree == 0:
+                    continue
+                bits = 8 * len(sizes.get(attr, b"")) / len(qs)
+                if attr == "sh":
+                    bits += 8 * len(sizes.get("sh_degrees", b"")) / len(qs)
+                mse = _mse(_renders(_mixed(a.splats, pred, qs.source, attr), cams), ref)
+                print(f"| {name} | {q} | {attr} | {bits:.2f} | {_psnr(mse):.2f} |", flush=True)
+
+
+def sweep(args) -> None:
+    scenes = validation_set(small=args.small)
+    print("| scene | splats | q | kept | bytes | bytes/splat | PSNR (dB) | LPIPS | encode s |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name, scene in scenes.items():
+        a = codec.analyse(scene, codec.Settings(views=args.views, view_width=args.width, view_height=args.height))
+        cams = sf.orbit_cameras(scene, 8, 640, 480)
+        ref = _renders(scene, cams)
+        for q in args.q:
+            t = time.perf_counter()
+            qs = codec.quantize(a, q)
+            data = container.to_bytes(len(qs), qs.sh_degree, "quantized", codec.settings_record(qs, a.settings),
+                                      codec.to_streams(qs))
+            dt = time.perf_counter() - t
+            dec = _renders(codec.dequantize(qs), cams)
+            lp = float(np.mean([float(metrics.lpips(x, y)) for x, y in zip(dec, ref, strict=True)]))
+            psnr = float(np.mean([float(metrics.psnr(x, y)) for x, y in zip(dec, ref, strict=True)]))
+            print(f"| {name} | {len(scene)} | {q} | {len(qs)} | {len(data)} | {len(data) / len(scene):.2f} | "
+                  f"{psnr:.2f} | {lp:.4f} | {dt:.2f} |", flush=True)
+
+
+def _interp_bytes(points: list[tuple[float, int]], target: float) -> float:
+    """Bytes at PSNR ``target`` by linear interpolation of log(bytes) over PSNR (nan outside the sweep)."""
+    pts = sorted(points)
+    for (p0, b0), (p1, b1) in zip(pts, pts[1:], strict=False):
+        if p0 <= target <= p1 and p1 > p0:
+            t = (target - p0) / (p1 - p0)
+            return float(np.exp(np.log(b0) + t * (np.log(b1) - np.log(b0))))
+    return float("nan")
+
+
+def rd(args) -> None:
+    """Bytes at 38 / 45 / 52 dB of each validation scene for one variant of the codec's constants."""
+    for item in args.set:
+        key, value = item.split("=")
+        setattr(codec, key, float(value))
+    overrides = {k: (int(v) if v.isdigit() else v == "True" if v in ("True", "False") else float(v))
+                 for k, v in (item.split("=") for item in args.settings)}
+    scenes = validation_set(small=args.small)
+    targets = (38.0, 45.0, 52.0)
+    print(f"variant: {' '.join(args.set + args.settings) or 'default'}")
+    print("| scene | " + " | ".join(f"bytes/splat at {t:g} dB" for t in targets) + " | sweep (q: PSNR, B/splat) |")
+    print("|---|" + "---|" * (len(targets) + 1))
+    totals = {t: [] for t in targets}
+    for name, scene in scenes.items():
+        a = codec.analyse(scene, codec.Settings(views=12, view_width=320, view_height=240, **overrides))
+        cams = sf.orbit_cameras(scene, 4, 480, 360)
+        ref = _renders(scene, cams)
+        points, desc = [], []
+        for q in args.q:
+            qs = codec.quantize(a, q)
+            size = sum(len(b) for _, b in codec.to_streams(qs))
+            psnr = _psnr(_mse(_renders(codec.dequantize(qs), cams), ref))
+            points.append((psnr, size))
+            desc.append(f"{q:g}: {psnr:.1f}, {size / len(scene):.2f}")
+        row = [_interp_bytes(points, t) / len(scene) for t in targets]
+        for t, v in zip(targets, row, strict=True):
+            totals[t].append(v)
+        print(f"| {name} | " + " | ".join(f"{v:.2f}" for v in row) + f" | {'; '.join(desc)} |", flush=True)
+    print("| **geometric mean** | " + " | ".join(
+        f"**{float(np.exp(np.nanmean(np.log(totals[t])))):.2f}**" for t in targets) + " | |")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("experiment", choices=["allocation", "sweep", "rd"])
+    p.add_argument("--set", nargs="*", default=[], help="codec constants, e.g. STEP_POSITION=0.0156")
+    p.add_argument("--settings", nargs="*", default=[], help="Settings fields, e.g. levels=1")
+    p.add_argument("--q", type=float, nargs="+", default=[0.0])
+    p.add_argument("--small", action="store_true")
+    p.add_argument("--views", type=int, default=24)
+    p.add_argument("--width", type=int, default=640)
+    p.add_argument("--height", type=int, default=480)
+    args = p.parse_args()
+    {"allocation": allocation, "sweep": sweep, "rd": rd}[args.experiment](args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,448 @@
+"""The quantised splatfield codec: one quality knob, steps per splat from its importance, streams in Morton order.
+
+Pipeline (each step also usable alone):
+
+1. :func:`analyse` (independent of the quality): drops Gaussians that can never show (opacity < 1/255),
+   canonicalises each ellipsoid (scales sorted, the rotation of the 24 equivalent ones nearest the
+   identity) and computes each Gaussian's significance on auto-framed views
+   (:mod:`~splatfield.compress.significance`).
+2. :func:`quantize` at quality ``q``: importance ``lambda_i = 0.5 log2(S_ref / S_i)`` (``S_ref`` a high
+   quantile of the scores); Gaussians with ``lambda_i > PRUNE_MARGIN + PRUNE_SLOPE q`` (on LightGaussian's
+   pruning score) are pruned; the rest (lambda on their error weight, significance x opacity) get level
+   ``l_i = clamp(floor(lambda_i), 0, levels - 1)`` and every quantisation step of theirs is ``2^(l_i - q)``
+   times the base step of its attribute. The exponent 0.5 is high-rate theory's optimum: a value whose
+   errors weigh w needs a step proportional to w^-1/2, and a Gaussian's errors weigh as much as its
+   significance. SH bands are kept per Gaussian (:mod:`~splatfield.compress.sh_reduce`) and refit.
+3. :func:`to_streams` / :func:`from_streams`: the integers entropy coded (:mod:`~splatfield.compress.entropy`,
+   one model per attribute component and level), positions as Morton-ordered cells with a precision per
+   splat (:mod:`~splatfield.compress.positions`).
+4. :func:`dequantize`: the decoded scene, the same function for the encoder's prediction and the decoder.
+
+Base steps at quality 0 (the ``STEP_*`` constants), and how they were chosen: docs/COMPRESSION.md.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from ..camera import Camera
+from ..errors import SplatFormatError
+from ..geometry import canonical_rotation
+from ..sh import C0, num_sh_coeffs
+from ..splats import Splats
+from . import positions
+from .container import SfzReader
+from .entropy import EntropyError, decode_ints, encode_ints
+from .prune import keep_above
+from .quantize import dequantize as scale_ints
+from .quantize import quantize as round_to
+from .quantize import ycocg_forward, ycocg_inverse
+from .sh_reduce import kept_degrees, refit, view_directions
+from .significance import global_significance, significance_cameras, volume_factor
+
+# ---- base steps at quality 0 and level 0 (calibrated on validation scenes: docs/COMPRESSION.md) -------------
+STEP_COLOR = 1 / 256  # colour units (0..1)
+STEP_LOG_OPACITY = 1 / 128  # natural log of the opacity (errors weigh as (error / opacity)^2: see quantize)
+STEP_LOG_SCALE = 1 / 80  # natural-log units: relative size error below 0.7%
+STEP_ROTATION = 1 / 256  # quaternion components (about 0.45 degrees)
+STEP_POSITION = 1 / 80  # in units of the size of the scene's smaller splats (see SIZE_QUANTILE)
+# SH coefficients: the basis is orthonormal (C0^2 = 1 / 4 pi), so STEP_COLOR / C0 gives every coefficient the
+# colour error of the DC term; 0.8 times that balanced the measured rate-distortion slopes
+STEP_SH = 0.8 * STEP_COLOR / C0
+PRUNE_MARGIN = 4.0  # prune where lambda > PRUNE_MARGIN + PRUNE_SLOPE q (a removed splat costs its whole colour)
+PRUNE_SLOPE = 0.5
+SH_KEEP = 0.25  # keep a band while its RMS coefficient is at least sqrt(SH_KEEP) = 1/2 of the splat's step
+IMPORTANCE_QUANTILE = 0.9  # S_ref: Gaussians above it all get level 0
+SIZE_QUANTILE = 0.05  # the scene's "small splat" size: position steps and the thin-axis floor follow it
+THIN_FLOOR = 6.0  # log-scales are clamped at log(small size) - 6: thinner axes render the same (0.3 px blur)
+MIN_OPACITY = 1 / 255  # the renderer skips alpha below this: such Gaussians never show
+MAX_POSITION_LEVEL = 30
+MAX_GRID_BITS = 40  # a scene spanning more than 2^40 finest steps gets a coarser finest step
+
+STREAMS = ("levels", "scales", "rotations", "positions", "colors", "opacities", "sh_degrees", "sh")
+
+
+@dataclass(frozen=True)
+class Settings:
+    """How :func:`analyse` and :func:`quantize` work (the quality itself is :func:`quantize`'s argument).
+
+    Attributes:
+        prune: prune by significance (else only never-visible opacities < 1/255 go).
+        levels: importance levels; 1 gives every Gaussian the same steps (no significance needed).
+        views: orbit views for significance, spread over three elevations.
+        view_width, view_height: their size in pixels.
+        sh_refit: refit kept SH bands over the directions the Gaussian is seen from (else truncate).
+    """
+
+    prune: bool = True
+    levels: int = 6
+    views: int = 12
+    view_width: int = 320
+    view_height: int = 240
+    sh_refit: bool = True
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.levels <= 16:
+            raise ValueError(f"levels must be in 1..16, got {self.levels}")
+        if self.views < 0 or self.view_width < 1 or self.view_height < 1:
+            raise ValueError("views must be >= 0 and the view size at least 1x1")
+
+
+@dataclass
+class Analysis:
+    """The quality-independent part of encoding.
+
+    Attributes:
+        splats: the visible Gaussians, canonical (unit quaternions nearest the identity, w >= 0; log-scales
+            sorted in descending order), float64.
+        significance: (N,) sum of alpha x T over the views' pixels, or None when levels == 1 and not pruning.
+        centres: (V, 3) camera centres the SH refit fits to (empty: truncation).
+        original_count: Gaussians in the input, before anything was removed.
+        settings: the settings used.
+    """
+
+    splats: Splats
+    significance: np.ndarray | None
+    centres: np.ndarray
+    original_count: int
+    settings: Settings
+
+
+@dataclass
+class Quantized:
+    """A scene as the integers the streams hold, in storage order, and the parameters that decode them.
+
+    Attributes:
+        params: JSON-ready decoding parameters (steps, levels, position grid).
+        levels: (N,) importance level per splat.
+        scales: (N, 3) quantised log-scales, descending per row.
+        rotations: (N, 3) quantised x, y, z of the canonical quaternion (w >= 0 is derived).
+        cells: (N, 3) position grid cells at each splat's own precision.
+        cell_bits: the position stream's cell size (positions.choose_cell_bits).
+        colors: (N, 3) quantised RGB of the DC term.
+        opacities: (N,) quantised opacity.
+        sh_degrees: (N,) kept SH degree per splat.
+        sh: (N, K - 1, 3) quantised SH bands 1.. (zero beyond each splat's degree).
+        source: (N,) row of each splat in the analysis' splats (encoder side only; None when decoded).
+        continuous: the values these integers round, after pruning and SH reduction (encoder side only).
+        info: counts of the encoder's steps (input, visible, kept), for the settings record.
+    """
+
+    params: dict[str, Any]
+    levels: np.ndarray
+    scales: np.ndarray
+    rotations: np.ndarray
+    cells: np.ndarray
+    cell_bits: int
+    colors: np.ndarray
+    opacities: np.ndarray
+    sh_degrees: np.ndarray
+    sh: np.ndarray
+    source: np.ndarray | None = None
+    continuous: Splats | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.levels)
+
+    @property
+    def sh_degree(self) -> int:
+        return int(self.params["sh_degree"])
+
+
+# ---------------------------------------------------------------------------------------------- analysis
+def canonical(splats: Splats) -> Splats:
+    """Each Gaussian as the canonical one of its 24 parameterisations (geometry.canonical_rotation), float64."""
+    s = splats.detach().to("cpu", torch.float64)
+    quats, log_scales = canonical_rotation(s.quats, s.log_scales)
+    return Splats(means=s.means, quats=quats, log_scales=log_scales, opacity_logits=s.opacity_logits, sh=s.sh)
+
+
+def analyse(splats: Splats, settings: Settings = Settings(), cameras: Sequence[Camera] = (),
+            on_view: Callable[[int], None] | None = None) -> Analysis:
+    """Visible Gaussians in canonical form, with their significance on the settings' views plus ``cameras``."""
+    visible = splats.opacities.detach().cpu() >= MIN_OPACITY
+    s = canonical(splats[visible.to(splats.device)])
+    needs_scores = (settings.prune or settings.levels > 1) and len(s) > 0
+    cams = significance_cameras(s, settings.views, settings.view_width, settings.view_height, cameras) \
+        if needs_scores or settings.sh_refit else []
+    sig = global_significance(s.to(dtype=torch.float32), cams, on_view) if needs_scores else None
+    centres = np.array([c.center for c in cams]).reshape(-1, 3) if settings.sh_refit else np.zeros((0, 3))
+    return Analysis(s, sig, centres, len(splats), settings)
+
+
+def importance(weights: np.ndarray) -> np.ndarray:
+    """(N,) lambda_i = 0.5 log2(w_ref / w_i) (+inf where w_i = 0); w_ref = the IMPORTANCE_QUANTILE of the
+    positive weights."""
+    positive = weights[weights > 0]
+    if len(positive) == 0:
+        return np.zeros(len(weights))
+    ref = np.quantile(positive, IMPORTANCE_QUANTILE)
+    with np.errstate(divide="ignore"):
+        return 0.5 * (np.log2(ref) - np.log2(weights))
+
+
+def error_weights(analysis: Analysis) -> np.ndarray:
+    """(N,) how much a Gaussian's colour, shape and position errors weigh in the images: sum over pixels of
+    (alpha_i T_i)^2, approximated by significance x opacity (a pixel's error is alpha_i T_i times the
+    attribute's error, squared and summed)."""
+    assert analysis.significance is not None
+    return analysis.significance * analysis.splats.opacities.numpy()
+
+
+def prune_scores(analysis: Analysis) -> np.ndarray:
+    """(N,) LightGaussian's pruning score: significance x normalised volume^0.1."""
+    assert analysis.significance is not None
+    return analysis.significance * volume_factor(analysis.splats.log_scales)
+
+
+# ---------------------------------------------------------------------------------------------- steps
+def _factor(levels: np.ndarray, quality: float) -> np.ndarray:
+    return np.exp2(levels.astype(np.float64) - quality)
+
+
+def position_levels(scales: np.ndarray, levels: np.ndarray, params: dict[str, Any]) -> np.ndarray:
+    """(N,) position precision level p_i: log2 of the splat's size over the scene's small size (its two
+    larger axes, decoded), plus its importance level."""
+    step = params["step"]["log_scale"] * _factor(levels, params["quality"])
+    size_log = (scales[:, 0] + scales[:, 1]).astype(np.float64) * step / 2
+    octaves = np.floor((size_log - params["small_log_size"]) / math.log(2))
+    return np.clip(octaves, 0, None).astype(np.int64).clip(0, MAX_POSITION_LEVEL) + levels
+
+
+def base_steps() -> dict[str, float]:
+    """Steps at quality 0 and level 0 of the attributes that have one (positions: see :func:`quantize`)."""
+    return {"color": STEP_COLOR, "log_opacity": STEP_LOG_OPACITY, "log_scale": STEP_LOG_SCALE,
+            "rotation": STEP_ROTATION, "sh": STEP_SH}
+
+
+# ---------------------------------------------------------------------------------------------- quantize
+def quantize(analysis: Analysis, quality: float) -> Quantized:
+    """The scene at ``quality`` (each +1 halves every step: about +6 dB), as integers in storage order."""
+    st = analysis.settings
+    s = analysis.splats
+    n = len(s)
+    scored = analysis.significance is not None
+    lam = importance(error_weights(analysis)) if scored else np.zeros(n)
+    keep = np.ones(n, dtype=bool)
+    if st.prune and scored:  # keep lambda <= threshold, i.e. -lambda >= -threshold
+        keep = keep_above(-importance(prune_scores(analysis)), -(PRUNE_MARGIN + PRUNE_SLOPE * quality))
+    s = s[torch.from_numpy(keep)]
+    lam = lam[keep]
+    levels = np.clip(np.floor(lam), 0, st.levels - 1).astype(np.int64)
+    steps = base_steps()
+    f = _factor(levels, quality)
+
+    ls = s.log_scales.numpy()
+    size_log = (ls[:, 0] + ls[:, 1]) / 2
+    small = float(np.quantile(size_log, SIZE_QUANTILE)) if len(s) else 0.0
+    degree = s.sh_degree
+    params: dict[str, Any] = {
+        "quality": float(quality), "levels": st.levels, "sh_degree": degree, "step": steps,
+        "small_log_size": small, "thin_floor": small - THIN_FLOOR,
+    }
+
+    # SH: drop weak bands per splat, refit the rest
+    sh = s.sh
+    sh_degrees = np.zeros(len(s), dtype=np.int64)
+    if degree > 0:
+        sh_step = torch.from_numpy(steps["sh"] * f)
+        counts = torch.tensor([3.0 * (2 * b + 1) for b in range(1, degree + 1)], dtype=torch.float64)
+        thresholds = SH_KEEP * sh_step[:, None] ** 2 * counts[None]
+        deg = kept_degrees(sh, thresholds)
+        dirs = view_directions(s.means, torch.from_numpy(analysis.centres)) if len(analysis.centres) else None
+        sh = refit(sh, deg, dirs)
+        sh_degrees = deg.numpy().astype(np.int64)
+        params["sh_degree"] = int(sh_degrees.max(initial=0))
+    degree = params["sh_degree"]
+
+    scales = round_to(np.maximum(ls, params["thin_floor"]), (steps["log_scale"] * f)[:, None])
+    rotations = round_to(s.quats.numpy()[:, 1:], (steps["rotation"] * f)[:, None])
+    colors = round_to(sh[:, 0].numpy() * C0 + 0.5, (steps["color"] * f)[:, None])
+    # log-opacity: an opacity error weighs (alpha T)^2 / alpha^2 times what a colour error of the same size
+    # weighs, so equal-weight steps are proportional to the opacity: uniform in its log. Never zero.
+    opacities = np.minimum(round_to(np.log(s.opacities.numpy()), steps["log_opacity"] * f), 0)
+    sh_k = round_to(sh[:, 1:num_sh_coeffs(degree)].numpy(), (steps["sh"] * f)[:, None, None])
+    sh_k[np.arange(sh_k.shape[1])[None, :] >= (sh_degrees[:, None] + 1) ** 2 - 1] = 0
+
+    means = s.means.numpy()
+    source = np.flatnonzero(keep)
+
+    p = position_levels(scales, levels, params)
+    origin = means.min(0) if len(means) else np.zeros(3)
+    s0 = STEP_POSITION * math.exp(small) * 2.0 ** -quality
+    span = float((means.max(0) - origin).max()) if len(means) else 0.0
+    s0 = max(s0, span / 2.0 ** MAX_GRID_BITS)
+    params["origin"] = [float(v) for v in origin]
+    params["position_step"] = s0
+    cells = positions.grid_coords(means, origin, s0, p)
+    cell_bits = positions.choose_cell_bits(cells, p)
+    order = positions.morton_order(cells, p, cell_bits)
+    info = {"input_count": analysis.original_count, "visible_count": n, "kept_count": int(len(order))}
+    rows = torch.from_numpy(order)
+    continuous = Splats(means=s.means[rows], quats=s.quats[rows], log_scales=s.log_scales[rows],
+                        opacity_logits=s.opacity_logits[rows], sh=sh[rows, :num_sh_coeffs(degree)])
+    return Quantized(params, levels[order], scales[order], rotations[order], cells[order], cell_bits,
+                     colors[order], opacities[order], sh_degrees[order], sh_k[order], source[order], continuous,
+                     info)
+
+
+# ---------------------------------------------------------------------------------------------- dequantize
+def dequantize(q: Quantized) -> Splats:
+    """The decoded scene (float32) that :func:`quantize` predicts and the decoder reproduces bit for bit."""
+    pr = q.params
+    st = pr["step"]
+    f = _factor(q.levels, pr["quality"])
+    log_scales = scale_ints(q.scales, (st["log_scale"] * f)[:, None])
+    xyz = scale_ints(q.rotations, (st["rotation"] * f)[:, None])
+    w = np.sqrt(np.maximum(1.0 - (xyz ** 2).sum(1), 0.0))
+    quats = np.concatenate([w[:, None], xyz], 1)
+    p = position_levels(q.scales, q.levels, pr)
+    means = positions.grid_centres(q.cells, np.asarray(pr["origin"], dtype=np.float64), pr["position_step"], p)
+    degree = pr["sh_degree"]
+    sh = np.zeros((len(q), num_sh_coeffs(degree), 3))
+    sh[:, 0] = (scale_ints(q.colors, (st["color"] * f)[:, None]) - 0.5) / C0
+    sh[:, 1:] = scale_ints(q.sh[:, :num_sh_coeffs(degree) - 1], (st["sh"] * f)[:, None, None])
+    log_alpha = np.minimum(scale_ints(q.opacities, st["log_opacity"] * f), 0.0)
+    with np.errstate(divide="ignore"):
+        logits = log_alpha - np.log(-np.expm1(log_alpha))  # log(a / (1 - a)); +inf at a = 1
+    return Splats.from_numpy(means, quats, log_scales, logits, sh)
+
+
+# ---------------------------------------------------------------------------------------------- streams
+def _ctx(levels: np.ndarray, components: int, n_levels: int) -> np.ndarray:
+    """Context of each value of an (N, components) array: component * n_levels + level."""
+    return (np.arange(components)[None, :] * n_levels + levels[:, None]).reshape(-1)
+
+
+def to_streams(q: Quantized) -> list[tuple[str, bytes]]:
+    """The named streams of ``q`` in decoding order (see docs/FORMAT-SFZ.md)."""
+    lv = q.params["levels"]
+    scale_sym = np.stack([q.scales[:, 0], q.scales[:, 0] - q.scales[:, 1], q.scales[:, 1] - q.scales[:, 2]], 1)
+    p = position_levels(q.scales, q.levels, q.params)
+    out = [
+        ("levels", encode_ints(q.levels)),
+        ("scales", encode_ints(scale_sym, _ctx(q.levels, 3, lv), 3 * lv)),
+        ("rotations", encode_ints(q.rotations, _ctx(q.levels, 3, lv), 3 * lv)),
+        ("positions", positions.encode(q.cells, p, q.cell_bits)),
+        ("colors", encode_ints(ycocg_forward(q.colors), _ctx(q.levels, 3, lv), 3 * lv)),
+        ("opacities", encode_ints(q.opacities, q.levels, lv)),
+    ]
+    if q.sh_degree > 0:
+        values, contexts = _sh_layout(q.sh_degrees, q.levels, lv, q.sh_degree)
+        out.append(("sh_degrees", encode_ints(q.sh_degrees)))
+        out.append(("sh", encode_ints(ycocg_forward(q.sh)[values], contexts, 9 * lv)))
+    return out
+
+
+def _sh_layout(sh_degrees: np.ndarray, levels: np.ndarray, n_levels: int, degree: int
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Which entries of the (N, K - 1, 3) SH integers are stored, band by band (band 1 of every splat that
+    keeps it, then band 2, ...), and each one's context ((band - 1) * 3 + channel) * n_levels + level."""
+    n = len(sh_degrees)
+    coeff_band = np.repeat(np.arange(1, degree + 1), [2 * b + 1 for b in range(1, degree + 1)])
+    mask = np.zeros((n, len(coeff_band), 3), dtype=bool)
+    ctx = np.zeros((n, len(coeff_band), 3), dtype=np.int64)
+    mask[:] = (sh_degrees[:, None] >= coeff_band[None, :])[..., None]
+    ctx[:] = (((coeff_band[None, :, None] - 1) * 3 + np.arange(3)[None, None, :]) * n_levels
+              + levels[:, None, None])
+    # band-major order: sort the stored entries by band, stably (splat, coefficient, channel within a band)
+    flat = np.flatnonzero(mask.reshape(-1))
+    band_of = np.broadcast_to(coeff_band[None, :, None], mask.shape).reshape(-1)[flat]
+    flat = flat[np.argsort(band_of, kind="stable")]
+    idx = np.unravel_index(flat, mask.shape)
+    return idx, ctx[idx]
+
+
+def _decode(reader: SfzReader, name: str, fn: Callable[[bytes], Any]) -> Any:
+    data = reader.stream(name)
+    try:
+        return fn(data)
+    except (EntropyError, ValueError, IndexError, OverflowError) as e:
+        raise SplatFormatError(f"{reader.path}: stream {name!r} cannot be decoded: {e}") from None
+
+
+def _check_params(params: Any, path: str) -> dict[str, Any]:
+    try:
+        step = params["step"]
+        checked = {
+            "quality": float(params["quality"]), "levels": int(params["levels"]),
+            "sh_degree": int(params["sh_degree"]),
+            "step": {k: float(step[k]) for k in ("color", "log_opacity", "log_scale", "rotation", "sh")},
+            "small_log_size": float(params["small_log_size"]), "thin_floor": float(params["thin_floor"]),
+            "origin": [float(v) for v in params["origin"]], "position_step": float(params["position_step"]),
+        }
+    except (KeyError, TypeError, ValueError) as e:
+        raise SplatFormatError(f"{path}: the settings lack or mangle a decoding parameter ({e})") from None
+    if not (1 <= checked["levels"] <= 16 and 0 <= checked["sh_degree"] <= 3 and len(checked["origin"]) == 3
+            and checked["position_step"] > 0 and all(v > 0 for v in checked["step"].values())):
+        raise SplatFormatError(f"{path}: the settings hold decoding parameters out of range")
+    return checked
+
+
+def from_streams(reader: SfzReader) -> Quantized:
+    """Read the streams of an open .sfz file back into :class:`Quantized` (one stream in memory at a time).
+
+    Raises:
+        SplatFormatError: naming the first stream that is missing, corrupt or undecodable.
+    """
+    h = reader.header
+    params = _check_params(h.settings.get("params"), reader.path)
+    n, lv, degree = h.count, params["levels"], params["sh_degree"]
+    levels = _decode(reader, "levels", lambda d: decode_ints(d, n))
+    if n and (levels.min() < 0 or levels.max() >= lv):
+        raise SplatFormatError(f"{reader.path}: stream 'levels' holds levels outside 0..{lv - 1}")
+
+    def scales_of(d: bytes) -> np.ndarray:
+        sym = decode_ints(d, 3 * n, _ctx(levels, 3, lv), 3 * lv).reshape(n, 3)
+        return np.stack([sym[:, 0], sym[:, 0] - sym[:, 1], sym[:, 0] - sym[:, 1] - sym[:, 2]], 1)
+
+    scales = _decode(reader, "scales", scales_of)
+    rotations = _decode(reader, "rotations", lambda d: decode_ints(d, 3 * n, _ctx(levels, 3, lv), 3 * lv)
+                        .reshape(n, 3))
+    p = position_levels(scales, levels, params)
+    cells, cell_bits = _decode(reader, "positions", lambda d: positions.decode(d, p))
+    colors = _decode(reader, "colors", lambda d: ycocg_inverse(
+        decode_ints(d, 3 * n, _ctx(levels, 3, lv), 3 * lv).reshape(n, 3)))
+    opacities = _decode(reader, "opacities", lambda d: decode_ints(d, n, levels, lv))
+    sh_degrees = np.zeros(n, dtype=np.int64)
+    sh = np.zeros((n, num_sh_coeffs(degree) - 1, 3), dtype=np.int64)
+    if degree > 0:
+        sh_degrees = _decode(reader, "sh_degrees", lambda d: decode_ints(d, n))
+        if n and (sh_degrees.min() < 0 or sh_degrees.max() > degree):
+            raise SplatFormatError(f"{reader.path}: stream 'sh_degrees' holds degrees outside 0..{degree}")
+        idx, ctx = _sh_layout(sh_degrees, levels, lv, degree)
+
+        def sh_of(d: bytes) -> np.ndarray:
+            ycc = np.zeros_like(sh)
+            ycc[idx] = decode_ints(d, len(ctx), ctx, 9 * lv)
+            return ycocg_inverse(ycc)
+
+        sh = _decode(reader, "sh", sh_of)
+    return Quantized(params, levels, scales, rotations, cells, cell_bits, colors, opacities, sh_degrees, sh)
+
+
+# ---------------------------------------------------------------------------------------------- settings record
+def settings_record(q: Quantized, settings: Settings, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """What the container's settings JSON holds: decoding parameters, the settings used and ``extra``."""
+    return {"params": q.params, "settings": asdict(settings), **q.info, **(extra or {})}
+
+
+def decode_file(path: str) -> Splats:
+    """Decode an .sfz file stream by stream (bounded memory: one stream and the output at a time).
+
+    Raises:
+        SplatFormatError: not an .sfz file, truncated, or a stream that is corrupt (each named).
+    """
+    with SfzReader(path) as reader:
+        if reader.header.codec == "latent":
+            from .latent import from_reader
+
+            return from_reader(reader)
+        return dequantize(from_streams(reader))

@@ -1,0 +1,270 @@
+"""``compress``: a scene in, an .sfz file's bytes and its measured fidelity out; presets as fidelity targets.
+
+A preset is a fidelity target, not a set of bit depths: the encoder searches the quality knob for the smallest
+file whose decoded scene reaches the preset's PSNR and LPIPS on ``compare``'s default views (8 orbit views,
+640x480, framed on the original). What a target costs then follows from the scene itself: its extent and
+splat sizes set the position grid, its significance the per-splat precision.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from ..camera import Camera
+from ..orbit import orbit_cameras
+from ..splats import Splats
+from . import codec, container
+from .search import Fidelity, Probe, mean_lpips, mean_psnr, render_all, search_quality
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A fidelity target: mean PSNR (dB) and mean LPIPS of the decoded scene against the original."""
+
+    psnr: float
+    lpips: float
+    start: float  # first quality the search tries (where validation scenes met the target)
+
+
+# small and balanced sit half a dB (and a tenth in LPIPS) inside the issue's bars (38 dB / 0.02, 45 dB / 0.005),
+# so that the same scene measured with other views than compare's defaults still clears them; high is
+# visually lossless (above the 43-60 dB that splat-transform's SOG reached on the validation scenes). The
+# starts are where validation scenes met each target (docs/COMPRESSION.md).
+PRESETS = {
+    "small": Preset(psnr=38.5, lpips=0.018, start=-3.5),
+    "balanced": Preset(psnr=45.5, lpips=0.0045, start=-2.0),
+    "high": Preset(psnr=60.0, lpips=0.001, start=0.0),
+}
+DEFAULT_PRESET = "balanced"
+FINETUNE_HEADROOM = 0.25  # fine-tuning first tries this much lower quality than the search found
+FIDELITY_VIEWS, FIDELITY_WIDTH, FIDELITY_HEIGHT = 8, 640, 480  # `splatfield compare`'s defaults
+
+
+@dataclass
+class CompressResult:
+    """An encoded scene.
+
+    Attributes:
+        data: the .sfz file's bytes.
+        decoded: the scene the file decodes to (bit for bit).
+        quality: the quality knob used.
+        psnr, ssim, lpips: fidelity of ``decoded`` against the input on compare's default views (None when
+            not measured).
+        probes: the qualities the target search measured.
+        record: the settings JSON stored in the file.
+        stream_bytes: bytes per stream.
+        seconds: wall time per stage.
+    """
+
+    data: bytes
+    decoded: Splats
+    quality: float
+    input_count: int
+    sh_degree: int
+    psnr: float | None = None
+    ssim: float | None = None
+    lpips: float | None = None
+    probes: list[Probe] = field(default_factory=list)
+    record: dict[str, Any] = field(default_factory=dict)
+    stream_bytes: dict[str, int] = field(default_factory=dict)
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def bytes_per_splat(self) -> float:
+        return len(self.data) / max(self.input_count, 1)
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready figures (what `splatfield compress --json` prints)."""
+        ply = ply_bytes(self.input_count, self.sh_degree)
+        return {
+            "bytes": len(self.data), "splats": self.input_count, "kept_splats": len(self.decoded),
+            "bytes_per_splat": self.bytes_per_splat, "ply_bytes": ply, "ratio_vs_ply": ply / max(len(self.data), 1),
+            "quality": self.quality, "psnr": self.psnr, "ssim": self.ssim, "lpips": self.lpips,
+            "streams": self.stream_bytes, "probes": [asdict(p) for p in self.probes], "seconds": self.seconds,
+        }
+
+
+def ply_bytes(count: int, sh_degree: int) -> int:
+    """Size of the graphdeco PLY (with its zero normals) that `splatfield convert` writes for such a scene."""
+    from ..io.ply import property_names
+
+    names = property_names(sh_degree)
+    header = (f"ply\nformat binary_little_endian 1.0\nelement vertex {count}\n"
+              + "".join(f"property float {n}\n" for n in names) + "end_header\n")
+    return len(header) + 4 * len(names) * count
+
+
+def fidelity_cameras(splats: Splats) -> list[Camera]:
+    """compare's default views of a scene: 8 orbit views at 640x480 framed on it."""
+    return orbit_cameras(splats, FIDELITY_VIEWS, FIDELITY_WIDTH, FIDELITY_HEIGHT)
+
+
+def _encode(q: codec.Quantized, analysis: codec.Analysis, extra: dict[str, Any]) -> tuple[bytes, dict[str, int]]:
+    streams = codec.to_streams(q)
+    data = container.to_bytes(len(q), q.sh_degree, "quantized", codec.settings_record(q, analysis.settings, extra),
+                              streams)
+    return data, {name: len(b) for name, b in streams}
+
+
+def compress(
+    splats: Splats,
+    preset: str | None = DEFAULT_PRESET,
+    target_psnr: float | None = None,
+    max_lpips: float | None = None,
+    quality: float | None = None,
+    finetune: int = 0,
+    cameras: Sequence[Camera] = (),
+    settings: codec.Settings = codec.Settings(),
+    codec_name: str = "quantized",
+    measure: bool = True,
+    on_stage: Callable[[str], None] | None = None,
+) -> CompressResult:
+    """Encode ``splats`` as an .sfz file.
+
+    The quality comes from, in order: ``quality`` (fixed, no search), ``target_psnr`` (with ``max_lpips`` if
+    given), or ``preset``'s target. Fidelity is always measured against ``splats`` on compare's default views.
+
+    With ``finetune`` steps and a target, the search runs without fine-tuning (fast), then the scene is
+    fine-tuned at a quality FINETUNE_HEADROOM lower and kept if it still meets the target; otherwise it is
+    fine-tuned at the searched quality, and kept only if that measures better than not fine-tuning.
+
+    Args:
+        finetune: self-distillation steps (:mod:`~splatfield.compress.finetune`).
+        cameras: extra views for significance and fine-tuning (e.g. the capture's), beside the orbit views.
+        codec_name: "quantized", or "latent" (:mod:`~splatfield.compress.latent`; fixed quality, no search).
+        measure: compute the fidelity of a fixed-quality encoding (a target search measures anyway).
+        on_stage: called with the name of each stage as it starts (progress).
+    """
+    if codec_name not in ("quantized", "latent"):
+        raise ValueError(f"unknown codec {codec_name!r}; use quantized or latent")
+    if finetune < 0:
+        raise ValueError(f"--finetune must be >= 0 steps, got {finetune}")
+    if codec_name == "latent":
+        from .latent import compress_latent
+
+        return compress_latent(splats, quality=0.0 if quality is None else quality, measure=measure,
+                               on_stage=on_stage)
+    if preset is not None and preset not in PRESETS:
+        raise ValueError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
+    if target_psnr is not None and not 0 < target_psnr <= 100:
+        raise ValueError(f"target PSNR must be in (0, 100] dB, got {target_psnr}")
+    stage = on_stage or (lambda _: None)
+    seconds: dict[str, float] = {}
+    t = time.perf_counter()
+    stage("significance")
+    analysis = codec.analyse(splats, settings, cameras)
+    seconds["analyse"] = time.perf_counter() - t
+
+    chosen = PRESETS[preset or DEFAULT_PRESET]
+    target = None if quality is not None else (target_psnr if target_psnr is not None else chosen.psnr)
+    lpips_bound = max_lpips if target_psnr is not None else (None if quality is not None else chosen.lpips)
+    extra: dict[str, Any] = {"preset": preset if target_psnr is None and quality is None else None,
+                             "target_psnr": target, "max_lpips": lpips_bound}
+    fid = Fidelity([], [])
+    images = None
+    cache: dict[float, codec.Quantized] = {}
+
+    def decode_at(q: float) -> Splats:
+        cache[q] = codec.quantize(analysis, q)
+        return codec.dequantize(cache[q])
+
+    if target is not None or measure:
+        t = time.perf_counter()
+        stage("rendering the original")
+        fid = Fidelity(fidelity_cameras(splats), render_all(splats, fidelity_cameras(splats)))
+        seconds["reference renders"] = time.perf_counter() - t
+    t = time.perf_counter()
+    if target is not None:
+        stage("searching the quality")
+        start = chosen.start if target_psnr is None else _start_for(target)
+        quality, images = search_quality(decode_at, fid, target, lpips_bound, start=start)
+        seconds["search"] = time.perf_counter() - t
+    else:
+        assert quality is not None
+        decode_at(quality)
+    q = cache[quality]
+    if finetune:
+        q, quality, images = _finetuned(q, quality, finetune, analysis, splats, cameras, fid, target, lpips_bound,
+                                        images, decode_at, cache, stage, seconds)
+    decoded = codec.dequantize(q)
+    t = time.perf_counter()
+    stage("entropy coding")
+    data, stream_bytes = _encode(q, analysis, extra)
+    seconds["entropy coding"] = time.perf_counter() - t
+    result = CompressResult(data, decoded, quality, len(splats), q.sh_degree, probes=fid.probes,
+                            record=codec.settings_record(q, analysis.settings, extra), stream_bytes=stream_bytes,
+                            seconds=seconds)
+    if fid.cameras:
+        t = time.perf_counter()
+        stage("measuring fidelity")
+        measure_fidelity(result, fid, images)
+        seconds["fidelity"] = time.perf_counter() - t
+    return result
+
+
+def _finetuned(q, quality, steps, analysis, splats, cameras, fid, target, lpips_bound, images, decode_at, cache,
+               stage, seconds):
+    """The fine-tuning strategy of :func:`compress`; returns (quantized, quality, its renders or None)."""
+    from .finetune import finetune, training_cameras
+
+    t = time.perf_counter()
+    stage("rendering fine-tuning targets")
+    targets = render_all(splats, training_cameras(splats, cameras))
+
+    def tuned_at(qual: float):
+        stage(f"fine-tuning at quality {qual:.2f}")
+        if qual not in cache:
+            decode_at(qual)
+        return finetune(cache[qual], steps, splats, cameras, targets)
+
+    def measured(tuned, qual: float):
+        imgs = render_all(codec.dequantize(tuned), fid.cameras)
+        psnr = mean_psnr(imgs, fid.reference)
+        lp = mean_lpips(imgs, fid.reference) if lpips_bound is not None else None
+        ok = psnr >= target and (lp is None or lp <= lpips_bound)
+        fid.probes.append(Probe(qual, psnr, lp, ok, finetuned=True))
+        return imgs, psnr, ok
+
+    try:
+        if target is None:
+            return tuned_at(quality), quality, None
+        lower = quality - FINETUNE_HEADROOM
+        tuned = tuned_at(lower)
+        imgs, _, ok = measured(tuned, lower)
+        if ok:
+            return tuned, lower, imgs
+        tuned = tuned_at(quality)
+        imgs, psnr, ok = measured(tuned, quality)
+        if ok and psnr >= mean_psnr(images, fid.reference):
+            return tuned, quality, imgs
+        return q, quality, images  # fine-tuning did not help here: keep the searched result
+    finally:
+        seconds["finetune"] = time.perf_counter() - t
+
+
+def _start_for(target_psnr: float) -> float:
+    """First quality for an arbitrary target: interpolated between the presets' starts."""
+    pts = sorted((p.psnr, p.start) for p in PRESETS.values())
+    (p0, s0), (p1, s1) = (pts[0], pts[1]) if target_psnr < pts[1][0] else (pts[-2], pts[-1])
+    return s0 + (target_psnr - p0) * (s1 - s0) / (p1 - p0)
+
+
+def measure_fidelity(result: CompressResult, fid: Fidelity, images: list | None = None) -> None:
+    """Fill ``result.psnr / ssim / lpips`` as compare does (renders of the decoded scene against ``fid``'s)."""
+    from .. import metrics
+
+    images = images if images is not None else render_all(result.decoded, fid.cameras)
+    result.psnr = mean_psnr(images, fid.reference)
+    result.ssim = sum(float(metrics.ssim(a, b)) for a, b in zip(images, fid.reference, strict=True)) / len(images)
+    result.lpips = mean_lpips(images, fid.reference)
+
+
+def write(result: CompressResult, path: str) -> None:
+    """Write an encoded scene atomically."""
+    from .._atomic import atomic_write
+
+    with atomic_write(path) as f:
+        f.write(result.data)
