@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import json
 
-from conftest import surface_scene
-
 import splatfield as sf
+from conftest import surface_scene
 from splatfield.cli import main
 
 
@@ -23,7 +22,7 @@ def test_compress_json_then_convert(tmp_path, capsys):
     assert back == sf.load(tmp_path / "out.sfz")
     # what compress reported is what compare measures
     assert main(["compare", str(src), str(tmp_path / "back.ply"), "--json"]) == 0
-    cmp = json.loads(capsys.readouterr().out.split("\n", 1)[1] if False else capsys.readouterr().out)
+    cmp = json.loads(capsys.readouterr().out)
     assert abs(cmp["psnr"] - out["psnr"]) < 1e-6
 
 
