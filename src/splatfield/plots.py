@@ -49,13 +49,33 @@ def line_plot(
     Returns:
         (H, W, 3) uint8 image.
     """
+    return xy_plot({name: (x, vals) for name, vals in series.items()}, title, xlabel, ylabel, size)
+
+
+def xy_plot(
+    series: Mapping[str, tuple[Sequence[float], Sequence[float]]],
+    title: str = "",
+    xlabel: str = "",
+    ylabel: str = "",
+    size: tuple[int, int] = (640, 420),
+) -> np.ndarray:
+    """Like :func:`line_plot`, but every series has x values of its own (a one-point series is a marker),
+    e.g. rate-distortion curves beside single operating points.
+
+    Args:
+        series: name -> ((T,) x values, (T,) y values); points with a non-finite coordinate are skipped.
+
+    Returns:
+        (H, W, 3) uint8 image.
+    """
     w, h = size
     img = Image.new("RGB", (w, h), (255, 255, 255))
     draw = ImageDraw.Draw(img)
     left, right, top, bottom = 64, 16, 30, 46
-    ys = [float(v) for vals in series.values() for v in vals if math.isfinite(float(v))]
-    yticks = _nice_ticks(min(ys, default=0.0), max(ys, default=1.0))
-    xticks = _nice_ticks(min(x), max(x))
+    finite = [(float(a), float(b)) for xs, ys in series.values() for a, b in zip(xs, ys, strict=True)
+              if math.isfinite(float(a)) and math.isfinite(float(b))]
+    yticks = _nice_ticks(min((b for _, b in finite), default=0.0), max((b for _, b in finite), default=1.0))
+    xticks = _nice_ticks(min((a for a, _ in finite), default=0.0), max((a for a, _ in finite), default=1.0))
     x0, x1, y0, y1 = xticks[0], xticks[-1], yticks[0], yticks[-1]
 
     def px(xv: float, yv: float) -> tuple[float, float]:
@@ -81,9 +101,10 @@ def line_plot(
         ImageDraw.Draw(tag).text((2, 0), ylabel, fill=(0, 0, 0))
         tag = tag.rotate(90, expand=True)
         img.paste(tag, (4, int((h - bottom + top) / 2 - tag.size[1] / 2)))
-    for i, (name, vals) in enumerate(series.items()):
+    for i, (name, (xs, vals)) in enumerate(series.items()):
         colour = tuple(int(255 * c) for c in PALETTE[i % len(PALETTE)])
-        pts = [px(float(a), float(b)) for a, b in zip(x, vals, strict=True) if math.isfinite(float(b))]
+        pts = [px(float(a), float(b)) for a, b in zip(xs, vals, strict=True)
+               if math.isfinite(float(a)) and math.isfinite(float(b))]
         if len(pts) > 1:
             draw.line(pts, fill=colour, width=2)
         for xx, yy in pts:

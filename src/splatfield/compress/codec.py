@@ -61,6 +61,9 @@ SH_KEEP = 0.25  # keep a band while its RMS coefficient is at least sqrt(SH_KEEP
 IMPORTANCE_QUANTILE = 0.9  # S_ref: Gaussians above it all get level 0
 SIZE_QUANTILE = 0.05  # the scene's "small splat" size: position steps and the thin-axis floor follow it
 THIN_FLOOR = 6.0  # log-scales are clamped at log(small size) - 6: thinner axes render the same (0.3 px blur)
+# Steps grow no further than this many base steps: beyond it, errors stop being small perturbations (an
+# opacity step of e^0.5 rounds a half-transparent splat to opaque) and pruning is the better trade
+MAX_STEP_FACTOR = 64.0
 MIN_OPACITY = 1 / 255  # the renderer skips alpha below this: such Gaussians never show
 MAX_POSITION_LEVEL = 30
 MAX_GRID_BITS = 40  # a scene spanning more than 2^40 finest steps gets a coarser finest step
@@ -203,17 +206,20 @@ def prune_scores(analysis: Analysis) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------------- steps
-def _factor(levels: np.ndarray, quality: float) -> np.ndarray:
-    return np.exp2(levels.astype(np.float64) - quality)
+def step_factor(levels: np.ndarray, quality: float) -> np.ndarray:
+    """Per splat, its steps over the base steps: 2^(level - quality), at most MAX_STEP_FACTOR."""
+    return np.minimum(np.exp2(levels.astype(np.float64) - quality), MAX_STEP_FACTOR)
 
 
 def position_levels(scales: np.ndarray, levels: np.ndarray, params: dict[str, Any]) -> np.ndarray:
     """(N,) position precision level p_i: log2 of the splat's size over the scene's small size (its two
     larger axes, decoded), plus its importance level."""
-    step = params["step"]["log_scale"] * _factor(levels, params["quality"])
+    step = params["step"]["log_scale"] * step_factor(levels, params["quality"])
     size_log = (scales[:, 0] + scales[:, 1]).astype(np.float64) * step / 2
     octaves = np.floor((size_log - params["small_log_size"]) / math.log(2))
-    return np.clip(octaves, 0, None).astype(np.int64).clip(0, MAX_POSITION_LEVEL) + levels
+    # the importance part in whole octaves, capped as step_factor caps the other steps
+    cap = max(math.floor(math.log2(MAX_STEP_FACTOR) + params["quality"]), 0)
+    return np.clip(octaves, 0, MAX_POSITION_LEVEL).astype(np.int64) + np.minimum(levels, cap)
 
 
 def base_steps() -> dict[str, float]:
@@ -237,7 +243,7 @@ def quantize(analysis: Analysis, quality: float) -> Quantized:
     lam = lam[keep]
     levels = np.clip(np.floor(lam), 0, st.levels - 1).astype(np.int64)
     steps = base_steps()
-    f = _factor(levels, quality)
+    f = step_factor(levels, quality)
 
     ls = s.log_scales.numpy()
     size_log = (ls[:, 0] + ls[:, 1]) / 2
@@ -298,7 +304,7 @@ def dequantize(q: Quantized) -> Splats:
     """The decoded scene (float32) that :func:`quantize` predicts and the decoder reproduces bit for bit."""
     pr = q.params
     st = pr["step"]
-    f = _factor(q.levels, pr["quality"])
+    f = step_factor(q.levels, pr["quality"])
     log_scales = scale_ints(q.scales, (st["log_scale"] * f)[:, None])
     xyz = scale_ints(q.rotations, (st["rotation"] * f)[:, None])
     w = np.sqrt(np.maximum(1.0 - (xyz ** 2).sum(1), 0.0))

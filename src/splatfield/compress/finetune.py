@@ -29,7 +29,7 @@ from ..camera import Camera
 from ..sh import C0
 from ..splats import Splats
 from . import positions
-from .codec import Quantized, position_levels
+from .codec import Quantized, position_levels, step_factor
 from .significance import significance_cameras
 
 VIEWS = 24
@@ -62,7 +62,7 @@ class _QuantizedParams(torch.nn.Module):
         assert q.continuous is not None
         pr = q.params
         s = q.continuous.to(dtype=torch.float64)
-        f = torch.from_numpy(np.exp2(q.levels.astype(np.float64) - pr["quality"]))
+        f = torch.from_numpy(step_factor(q.levels, pr["quality"]))
         self.q = q
         self.step = {k: pr["step"][k] * f for k in pr["step"]}
         self.p = position_levels(q.scales, q.levels, pr)

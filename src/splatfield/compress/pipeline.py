@@ -39,7 +39,7 @@ PRESETS = {
     "high": Preset(psnr=60.0, lpips=0.001, start=0.0),
 }
 DEFAULT_PRESET = "balanced"
-FINETUNE_HEADROOM = 0.25  # fine-tuning first tries this much lower quality than the search found
+FINETUNE_HEADROOM = 0.15  # fine-tuning first tries this much lower quality than the search found
 FIDELITY_VIEWS, FIDELITY_WIDTH, FIDELITY_HEIGHT = 8, 640, 480  # `splatfield compare`'s defaults
 
 

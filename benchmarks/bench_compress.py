@@ -1,0 +1,181 @@
+"""The .sfz codec against splat-transform's SOG and SPZ and the compressed PLY, on the shared scenes and on
+generated validation scenes: bytes, fidelity (`splatfield compare` of the decoded scene against the original:
+8 orbit views, 640x480) and times; one rate-distortion plot per scene (docs/compression/rd_<scene>.png).
+
+Every number comes from the command printed beside it, run as a subprocess (times are wall times of the whole
+command, Python start-up included). Usage:
+
+    python benchmarks/bench_compress.py [--scenes biker tile_lod1 ...] [--no-finetune] [--quick]
+
+The issue's bars: balanced >= 45 dB, LPIPS <= 0.005, <= 0.7x SOG's bytes; small >= 38 dB, LPIPS <= 0.02,
+<= 0.35x SOG; high: fidelity >= SOG's at <= SOG's bytes; biker compresses in <= 60 s (no fine-tuning),
+decodes in <= 3 s, and with --finetune 500 in <= 15 min.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+DATA = Path(os.environ.get("SPLATFIELD_DATA", ROOT.parent / "shared" / "data")) / "scenes"
+OUT = ROOT / "docs" / "compression"
+ST = ROOT / "node_modules" / ".bin" / "splat-transform"
+SHARED = {"biker": "biker.compressed.ply", "tile_lod1": "tile_lod1_sh3.ply", "tile_lod2": "tile_lod2_sh3.ply",
+          "fruit_drops": "fruit_drops_sh3.ply"}
+SWEEP = (35.0, 40.0, 50.0, 55.0)
+
+
+def _run(cmd: list[str], shown: str) -> tuple[str, float]:
+    t = time.perf_counter()
+    res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+    dt = time.perf_counter() - t
+    if res.returncode != 0:
+        raise RuntimeError(f"`{shown}` failed: {res.stderr.strip()[-500:]}")
+    return res.stdout, dt
+
+
+def _sf(args: list[str]) -> tuple[str, float]:
+    return _run([sys.executable, "-m", "splatfield.cli", *args], "splatfield " + " ".join(args))
+
+
+def _compare(original: Path, decoded: Path) -> dict:
+    out, _ = _sf(["compare", str(original), str(decoded), "--json"])
+    return json.loads(out)
+
+
+def _name(p: Path) -> str:
+    return p.name
+
+
+def measure_ours(src: Path, work: Path, label: str, options: list[str]) -> dict:
+    dst = work / f"{label}.sfz"
+    out, dt = _sf(["compress", str(src), str(dst), *options, "--json"])
+    r = json.loads(out)
+    back = work / f"{label}.ply"
+    _, dt_dec = _sf(["convert", str(dst), str(back)])
+    import splatfield as sf
+
+    t = time.perf_counter()
+    sf.load(dst)
+    decode_s = time.perf_counter() - t
+    cmp = _compare(src, back)  # the bar's measurement, from the files alone
+    return {"label": label, "command": f"splatfield compress {_name(src)} {label}.sfz {' '.join(options)}",
+            "bytes": r["bytes"], "psnr": cmp["psnr"], "ssim": cmp["ssim"], "lpips": cmp["lpips"],
+            "reported_psnr": r["psnr"], "kept": r["kept_splats"], "quality": r["quality"], "seconds": dt,
+            "convert_seconds": dt_dec, "decode_seconds": decode_s, "probes": len(r["probes"])}
+
+
+def measure_peer(src: Path, work: Path, fmt: str) -> dict:
+    enc = work / f"peer.{fmt}"
+    args = [str(ST), *(["-g", "cpu"] if fmt == "sog" else []), "-w", str(src), str(enc)]
+    shown = f"splat-transform {'-g cpu ' if fmt == 'sog' else ''}-w {_name(src)} peer.{fmt}"
+    _, dt = _run(args, shown)
+    decoded = enc if fmt == "compressed.ply" else work / f"peer_{fmt}.ply"
+    if fmt != "compressed.ply":
+        _run([str(ST), "-w", str(enc), str(decoded)], f"splat-transform -w peer.{fmt} peer_{fmt}.ply")
+    cmp = _compare(src, decoded)
+    return {"label": {"sog": "SOG", "spz": "SPZ", "compressed.ply": "compressed PLY"}[fmt],
+            "command": f"{shown}; splatfield compare {_name(src)} <decoded>", "bytes": enc.stat().st_size,
+            "psnr": cmp["psnr"], "ssim": cmp["ssim"], "lpips": cmp["lpips"], "seconds": dt}
+
+
+def bench_scene(name: str, src: Path, count: int, args) -> dict:
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(tmp)
+        for fmt in ("sog", "spz", "compressed.ply"):
+            rows.append(measure_peer(src, work, fmt))
+            print(f"  {name}: {rows[-1]['label']} done", file=sys.stderr, flush=True)
+        for preset in ("small", "balanced", "high"):
+            rows.append(measure_ours(src, work, preset, ["--preset", preset]))
+            print(f"  {name}: {preset} done", file=sys.stderr, flush=True)
+        for target in () if args.quick else SWEEP:
+            rows.append(measure_ours(src, work, f"target_{target:g}", ["--target-psnr", f"{target:g}"]))
+        if not args.quick:
+            rows.append(measure_ours(src, work, "latent", ["--codec", "latent"]))
+        if args.finetune and name in args.finetune_scenes:
+            rows.append(measure_ours(src, work, "balanced_ft500", ["--preset", "balanced", "--finetune", "500"]))
+    return {"scene": name, "file": src.name, "splats": count, "input_bytes": src.stat().st_size, "rows": rows}
+
+
+def report(results: list[dict]) -> None:
+    from splatfield.compress.pipeline import ply_bytes
+    from splatfield.imageio import save_image
+    from splatfield.plots import xy_plot
+
+    OUT.mkdir(parents=True, exist_ok=True)
+    for res in results:
+        rows, n = res["rows"], res["splats"]
+        sog = next(r for r in rows if r["label"] == "SOG")
+        print(f"\n### {res['scene']} ({res['file']}, {n:,} splats, input {res['input_bytes']:,} bytes)\n")
+        print("| codec | bytes | bytes/splat | x SOG | PSNR (dB) | SSIM | LPIPS | encode s | decode s | command |")
+        print("|---|---|---|---|---|---|---|---|---|---|")
+        for r in rows:
+            dec = f"{r['decode_seconds']:.2f}" if "decode_seconds" in r else ""
+            print(f"| {r['label']} | {r['bytes']:,} | {r['bytes'] / n:.2f} | {r['bytes'] / sog['bytes']:.3f} | "
+                  f"{r['psnr']:.2f} | {r['ssim']:.4f} | {r['lpips']:.4f} | {r['seconds']:.1f} | {dec} | "
+                  f"`{r['command']}` |")
+        print(f"\nPLY of the same scene (graphdeco layout): {ply_bytes(n, 3 if 'sh3' in res['file'] else 0):,}"
+              " bytes.")
+        ours = sorted((r for r in rows if r["label"].startswith(("target", "small", "balanced", "high"))
+                       and "ft" not in r["label"]), key=lambda r: r["bytes"])
+        series = {"splatfield .sfz": ([r["bytes"] / n for r in ours], [r["psnr"] for r in ours])}
+        for r in rows:
+            if r["label"] in ("SOG", "SPZ", "compressed PLY", "latent", "balanced_ft500"):
+                series[r["label"]] = ([r["bytes"] / n], [r["psnr"]])
+        img = xy_plot(series, f"{res['scene']}: rate-distortion (compare, 8 views 640x480)", "bytes per splat",
+                      "PSNR (dB)", size=(720, 440))
+        save_image(img, OUT / f"rd_{res['scene']}.png")
+    (OUT / "results.json").write_text(json.dumps(results, indent=1))
+
+
+def validation_files(work: Path) -> dict[str, Path]:
+    import splatfield as sf
+    from validation_scenes import capture_like
+
+    scenes = {"val_capture_sh0": capture_like(60000, 0, seed=21), "val_capture_sh3": capture_like(10000, 3, seed=22)}
+    out = {}
+    for name, s in scenes.items():
+        out[name] = work / f"{name}.ply"
+        sf.save(s, out[name])
+    return out
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--scenes", nargs="*", default=[*SHARED, "validation"])
+    p.add_argument("--quick", action="store_true", help="presets only (no sweep, no latent)")
+    p.add_argument("--no-finetune", dest="finetune", action="store_false")
+    p.add_argument("--finetune-scenes", nargs="*", default=["biker", "fruit_drops"])
+    args = p.parse_args()
+    if not ST.exists():
+        print(f"skipped: {ST} not found (npm install)")
+        return
+    import splatfield as sf
+
+    results = []
+    with tempfile.TemporaryDirectory() as keep:
+        files = {k: DATA / v for k, v in SHARED.items() if k in args.scenes and (DATA / v).exists()}
+        if "validation" in args.scenes:
+            files |= validation_files(Path(keep))
+        for name, path in files.items():
+            print(f"{name} ...", file=sys.stderr, flush=True)
+            results.append(bench_scene(name, path, len(sf.load(path)), args))
+    print("All fidelity figures: `splatfield compare ORIGINAL DECODED --json` (8 orbit views at 640x480, framed on "
+          "the original); .sfz files decoded with `splatfield convert X.sfz X.ply`. Times are wall times of the "
+          f"command on a machine shared with other developers ({os.cpu_count()} cores). Command lines: "
+          f"{shlex.quote('python benchmarks/bench_compress.py')} runs them all.")
+    report(results)
+
+
+if __name__ == "__main__":
+    main()
