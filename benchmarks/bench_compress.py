@@ -139,8 +139,9 @@ def report(results: list[dict]) -> None:
 
 
 def validation_files(work: Path) -> dict[str, Path]:
-    import splatfield as sf
     from validation_scenes import capture_like
+
+    import splatfield as sf
 
     scenes = {"val_capture_sh0": capture_like(60000, 0, seed=21), "val_capture_sh3": capture_like(10000, 3, seed=22)}
     out = {}

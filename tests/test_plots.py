@@ -24,7 +24,7 @@ def test_xy_plot_series_keep_their_own_x_values():
 
     img = xy_plot({"curve": ([1.0, 2.0, 4.0], [40.0, 45.0, 50.0]), "point": ([3.0], [42.0])}, size=(300, 200))
     point = np.array([int(255 * c) for c in PALETTE[1]])
-    ys, xs = np.nonzero((np.abs(img.astype(int) - point).sum(-1) == 0))
+    ys, xs = np.nonzero(np.abs(img.astype(int) - point).sum(-1) == 0)
     # the lone point is a marker (plus its legend swatch at the top right): ticks run 1..4 and 40..50,
     # so (3, 42) sits two thirds across the plot area and a fifth of the way up
     marker = ys > 80
