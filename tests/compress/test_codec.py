@@ -103,3 +103,17 @@ def test_compress_reports_sizes(scene):
     assert s["ply_bytes"] == ply_bytes(len(scene), 0)
     assert s["ratio_vs_ply"] == pytest.approx(s["ply_bytes"] / s["bytes"])
     assert sum(s["streams"].values()) < s["bytes"]  # the header and settings on top
+
+
+def test_sh_codebooks_round_trip_and_follow_the_size_rule(tmp_path, scene_sh3):
+    a = codec.analyse(scene_sh3, codec.Settings(sh_vq=True, **TINY_SETTINGS))
+    q = codec.quantize(a, 0.0)
+    assert q.sh_codebooks is not None and "sh" not in dict(codec.to_streams(q))
+    for b, book in enumerate(q.sh_codebooks, start=1):
+        n_b = int((q.sh_degrees >= b).sum())
+        expected = int(np.clip(2 ** round(np.log2(max(n_b / codec.VQ_ROWS_PER_ENTRY, 1))), codec.VQ_MIN, codec.VQ_MAX))
+        assert book.shape == (min(expected, n_b), 2 * b + 1, 3)
+        assert ((q.sh_labels[:, b - 1] >= 0) == (q.sh_degrees >= b)).all()
+    np.testing.assert_array_equal(q.sh, codec.gather_sh(q.sh_labels, q.sh_codebooks, q.sh_degree))
+    _file(q, a, tmp_path / "vq.sfz")
+    assert sf.load(tmp_path / "vq.sfz") == codec.dequantize(q)

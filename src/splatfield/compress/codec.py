@@ -38,11 +38,11 @@ from ..sh import C0, num_sh_coeffs
 from ..splats import Splats
 from . import positions
 from .container import SfzReader
-from .entropy import EntropyError, decode_ints, encode_ints
+from .entropy import EntropyError, Reader, decode_ints, encode_ints, write_varint
 from .prune import keep_above
 from .quantize import dequantize as scale_ints
 from .quantize import quantize as round_to
-from .quantize import ycocg_forward, ycocg_inverse
+from .quantize import vector_quantize, ycocg_forward, ycocg_inverse
 from .sh_reduce import kept_degrees, refit, view_directions
 from .significance import global_significance, significance_cameras, volume_factor
 
@@ -66,9 +66,9 @@ THIN_FLOOR = 6.0  # log-scales are clamped at log(small size) - 6: thinner axes 
 MAX_STEP_FACTOR = 64.0
 MIN_OPACITY = 1 / 255  # the renderer skips alpha below this: such Gaussians never show
 MAX_POSITION_LEVEL = 30
+VQ_ROWS_PER_ENTRY, VQ_MIN, VQ_MAX = 16, 16, 4096  # SH codebooks (sh_vq): about 16 splats per entry
 MAX_GRID_BITS = 40  # a scene spanning more than 2^40 finest steps gets a coarser finest step
 
-STREAMS = ("levels", "scales", "rotations", "positions", "colors", "opacities", "sh_degrees", "sh")
 
 
 @dataclass(frozen=True)
@@ -81,6 +81,8 @@ class Settings:
         views: orbit views for significance, spread over three elevations.
         view_width, view_height: their size in pixels.
         sh_refit: refit kept SH bands over the directions the Gaussian is seen from (else truncate).
+        sh_vq: code SH bands with one significance-weighted k-means codebook per band (shared steps)
+            instead of per-splat scalar steps (see docs/COMPRESSION.md for when it pays: rarely).
     """
 
     prune: bool = True
@@ -89,6 +91,7 @@ class Settings:
     view_width: int = 320
     view_height: int = 240
     sh_refit: bool = True
+    sh_vq: bool = False
 
     def __post_init__(self) -> None:
         if not 1 <= self.levels <= 16:
@@ -132,6 +135,9 @@ class Quantized:
         opacities: (N,) quantised opacity.
         sh_degrees: (N,) kept SH degree per splat.
         sh: (N, K - 1, 3) quantised SH bands 1.. (zero beyond each splat's degree).
+        sh_labels: (N, degree) codebook entry of each splat's bands (-1 where not kept), with ``sh_vq``.
+        sh_codebooks: per band b, (K_b, 2b + 1, 3) codebook integers, with ``sh_vq``; ``sh`` then holds each
+            splat's entries gathered.
         source: (N,) row of each splat in the analysis' splats (encoder side only; None when decoded).
         continuous: the values these integers round, after pruning and SH reduction (encoder side only).
         info: counts of the encoder's steps (input, visible, kept), for the settings record.
@@ -147,6 +153,8 @@ class Quantized:
     opacities: np.ndarray
     sh_degrees: np.ndarray
     sh: np.ndarray
+    sh_labels: np.ndarray | None = None
+    sh_codebooks: list[np.ndarray] | None = None
     source: np.ndarray | None = None
     continuous: Splats | None = None
     info: dict[str, Any] = field(default_factory=dict)
@@ -251,7 +259,7 @@ def quantize(analysis: Analysis, quality: float) -> Quantized:
     degree = s.sh_degree
     params: dict[str, Any] = {
         "quality": float(quality), "levels": st.levels, "sh_degree": degree, "step": steps,
-        "small_log_size": small, "thin_floor": small - THIN_FLOOR,
+        "small_log_size": small, "thin_floor": small - THIN_FLOOR, "sh_vq": False,
     }
 
     # SH: drop weak bands per splat, refit the rest
@@ -274,8 +282,16 @@ def quantize(analysis: Analysis, quality: float) -> Quantized:
     # log-opacity: an opacity error weighs (alpha T)^2 / alpha^2 times what a colour error of the same size
     # weighs, so equal-weight steps are proportional to the opacity: uniform in its log. Never zero.
     opacities = np.minimum(round_to(np.log(s.opacities.numpy()), steps["log_opacity"] * f), 0)
-    sh_k = round_to(sh[:, 1:num_sh_coeffs(degree)].numpy(), (steps["sh"] * f)[:, None, None])
-    sh_k[np.arange(sh_k.shape[1])[None, :] >= (sh_degrees[:, None] + 1) ** 2 - 1] = 0
+    sh_labels = sh_books = None
+    if st.sh_vq and degree > 0:
+        params["sh_vq"] = True
+        w = error_weights(analysis)[keep] if scored else np.ones(len(s))
+        sh_labels, sh_books = _sh_codebooks(sh, sh_degrees, degree, w,
+                                            steps["sh"] * step_factor(np.zeros(1), quality)[0])
+        sh_k = gather_sh(sh_labels, sh_books, degree)
+    else:
+        sh_k = round_to(sh[:, 1:num_sh_coeffs(degree)].numpy(), (steps["sh"] * f)[:, None, None])
+        sh_k[np.arange(sh_k.shape[1])[None, :] >= (sh_degrees[:, None] + 1) ** 2 - 1] = 0
 
     means = s.means.numpy()
     source = np.flatnonzero(keep)
@@ -295,8 +311,36 @@ def quantize(analysis: Analysis, quality: float) -> Quantized:
     continuous = Splats(means=s.means[rows], quats=s.quats[rows], log_scales=s.log_scales[rows],
                         opacity_logits=s.opacity_logits[rows], sh=sh[rows, :num_sh_coeffs(degree)])
     return Quantized(params, levels[order], scales[order], rotations[order], cells[order], cell_bits,
-                     colors[order], opacities[order], sh_degrees[order], sh_k[order], source[order], continuous,
-                     info)
+                     colors[order], opacities[order], sh_degrees[order], sh_k[order],
+                     sh_labels[order] if sh_labels is not None else None, sh_books, source[order], continuous, info)
+
+
+def _sh_codebooks(sh: torch.Tensor, sh_degrees: np.ndarray, degree: int, weights: np.ndarray, step: float
+                  ) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Per band 1..degree, a codebook (integers in ``step`` units) of the kept bands' coefficient vectors,
+    weighted by the splats' error weights, and each splat's entry (-1 where the band is not kept)."""
+    labels = np.full((len(sh), degree), -1, dtype=np.int64)
+    books = []
+    for b in range(1, degree + 1):
+        rows = np.flatnonzero(sh_degrees >= b)
+        if len(rows) == 0:
+            books.append(np.zeros((0, 2 * b + 1, 3), dtype=np.int64))
+            continue
+        x = sh[torch.from_numpy(rows), b * b:(b + 1) ** 2].reshape(len(rows), -1).to(torch.float64) / step
+        k = int(np.clip(2 ** round(math.log2(max(len(rows) / VQ_ROWS_PER_ENTRY, 1))), VQ_MIN, VQ_MAX))
+        c, lab = vector_quantize(x, torch.from_numpy(weights[rows]).clamp_min(1e-12), k, seed=b)
+        books.append(np.rint(c.numpy()).astype(np.int64).reshape(-1, 2 * b + 1, 3))
+        labels[rows, b - 1] = lab.numpy()
+    return labels, books
+
+
+def gather_sh(labels: np.ndarray, books: list[np.ndarray], degree: int) -> np.ndarray:
+    """(N, K - 1, 3) SH integers from per-band codebook entries (zeros where a band is not kept)."""
+    out = np.zeros((len(labels), num_sh_coeffs(degree) - 1, 3), dtype=np.int64)
+    for b in range(1, degree + 1):
+        rows = labels[:, b - 1] >= 0
+        out[rows, b * b - 1:(b + 1) ** 2 - 1] = books[b - 1][labels[rows, b - 1]]
+    return out
 
 
 # ---------------------------------------------------------------------------------------------- dequantize
@@ -314,7 +358,8 @@ def dequantize(q: Quantized) -> Splats:
     degree = pr["sh_degree"]
     sh = np.zeros((len(q), num_sh_coeffs(degree), 3))
     sh[:, 0] = (scale_ints(q.colors, (st["color"] * f)[:, None]) - 0.5) / C0
-    sh[:, 1:] = scale_ints(q.sh[:, :num_sh_coeffs(degree) - 1], (st["sh"] * f)[:, None, None])
+    sh_f = step_factor(np.zeros(len(q)), pr["quality"]) if pr.get("sh_vq") else f  # codebooks: one step
+    sh[:, 1:] = scale_ints(q.sh[:, :num_sh_coeffs(degree) - 1], (st["sh"] * sh_f)[:, None, None])
     log_alpha = np.minimum(scale_ints(q.opacities, st["log_opacity"] * f), 0.0)
     with np.errstate(divide="ignore"):
         logits = log_alpha - np.log(-np.expm1(log_alpha))  # log(a / (1 - a)); +inf at a = 1
@@ -341,10 +386,31 @@ def to_streams(q: Quantized) -> list[tuple[str, bytes]]:
         ("opacities", encode_ints(q.opacities, q.levels, lv)),
     ]
     if q.sh_degree > 0:
-        values, contexts = _sh_layout(q.sh_degrees, q.levels, lv, q.sh_degree)
         out.append(("sh_degrees", encode_ints(q.sh_degrees)))
-        out.append(("sh", encode_ints(ycocg_forward(q.sh)[values], contexts, 9 * lv)))
+        if q.sh_codebooks is not None and q.sh_labels is not None:
+            out += _vq_streams(q)
+        else:
+            values, contexts = _sh_layout(q.sh_degrees, q.levels, lv, q.sh_degree)
+            out.append(("sh", encode_ints(ycocg_forward(q.sh)[values], contexts, 9 * lv)))
     return out
+
+
+def _vq_streams(q: Quantized) -> list[tuple[str, bytes]]:
+    """``sh_codebook``: per band a varint entry count, then one symbol block of every entry's YCoCg-R integers
+    (context (band - 1) * 3 + channel); ``sh_labels``: the kept bands' entries, band 1 of every splat that
+    keeps it first (context band - 1)."""
+    assert q.sh_codebooks is not None and q.sh_labels is not None
+    head = bytearray()
+    values, contexts = [], []
+    for b, book in enumerate(q.sh_codebooks, start=1):
+        write_varint(head, len(book))
+        values.append(ycocg_forward(book).reshape(-1))
+        contexts.append(np.tile((b - 1) * 3 + np.arange(3), len(book) * (2 * b + 1)))
+    book_block = encode_ints(np.concatenate(values), np.concatenate(contexts), 9)
+    kept = [q.sh_labels[q.sh_labels[:, b] >= 0, b] for b in range(q.sh_labels.shape[1])]
+    label_block = encode_ints(np.concatenate(kept), np.repeat(np.arange(len(kept)), [len(k) for k in kept]),
+                              len(kept))
+    return [("sh_codebook", bytes(head) + book_block), ("sh_labels", label_block)]
 
 
 def _sh_layout(sh_degrees: np.ndarray, levels: np.ndarray, n_levels: int, degree: int
@@ -383,6 +449,7 @@ def _check_params(params: Any, path: str) -> dict[str, Any]:
             "step": {k: float(step[k]) for k in ("color", "log_opacity", "log_scale", "rotation", "sh")},
             "small_log_size": float(params["small_log_size"]), "thin_floor": float(params["thin_floor"]),
             "origin": [float(v) for v in params["origin"]], "position_step": float(params["position_step"]),
+            "sh_vq": bool(params.get("sh_vq", False)),
         }
     except (KeyError, TypeError, ValueError) as e:
         raise SplatFormatError(f"{path}: the settings lack or mangle a decoding parameter ({e})") from None
@@ -423,6 +490,11 @@ def from_streams(reader: SfzReader) -> Quantized:
         sh_degrees = _decode(reader, "sh_degrees", lambda d: decode_ints(d, n))
         if n and (sh_degrees.min() < 0 or sh_degrees.max() > degree):
             raise SplatFormatError(f"{reader.path}: stream 'sh_degrees' holds degrees outside 0..{degree}")
+        if params["sh_vq"]:
+            books = _decode(reader, "sh_codebook", lambda d: _read_codebooks(d, degree))
+            sh_labels = _decode(reader, "sh_labels", lambda d: _read_labels(d, sh_degrees, books))
+            return Quantized(params, levels, scales, rotations, cells, cell_bits, colors, opacities, sh_degrees,
+                             gather_sh(sh_labels, books, degree), sh_labels, books)
         idx, ctx = _sh_layout(sh_degrees, levels, lv, degree)
 
         def sh_of(d: bytes) -> np.ndarray:
@@ -432,6 +504,38 @@ def from_streams(reader: SfzReader) -> Quantized:
 
         sh = _decode(reader, "sh", sh_of)
     return Quantized(params, levels, scales, rotations, cells, cell_bits, colors, opacities, sh_degrees, sh)
+
+
+def _read_codebooks(data: bytes, degree: int) -> list[np.ndarray]:
+    r = Reader(data)
+    sizes = [r.varint() for _ in range(degree)]
+    if any(k > VQ_MAX for k in sizes):
+        raise EntropyError(f"a codebook of {max(sizes)} entries (at most {VQ_MAX})")
+    contexts = np.concatenate([np.tile((b - 1) * 3 + np.arange(3), k * (2 * b + 1))
+                               for b, k in enumerate(sizes, start=1)])
+    flat = decode_ints(r.rest(), len(contexts), contexts, 9)
+    books, start = [], 0
+    for b, k in enumerate(sizes, start=1):
+        size = k * (2 * b + 1) * 3
+        books.append(ycocg_inverse(flat[start:start + size].reshape(k, 2 * b + 1, 3)))
+        start += size
+    return books
+
+
+def _read_labels(data: bytes, sh_degrees: np.ndarray, books: list[np.ndarray]) -> np.ndarray:
+    degree = len(books)
+    kept = [np.flatnonzero(sh_degrees >= b) for b in range(1, degree + 1)]
+    flat = decode_ints(data, sum(len(k) for k in kept), np.repeat(np.arange(degree), [len(k) for k in kept]),
+                       degree)
+    labels = np.full((len(sh_degrees), degree), -1, dtype=np.int64)
+    start = 0
+    for b, rows in enumerate(kept):
+        lab = flat[start:start + len(rows)]
+        if len(lab) and (lab.min() < 0 or lab.max() >= len(books[b])):
+            raise EntropyError(f"band {b + 1} refers to codebook entries beyond its {len(books[b])}")
+        labels[rows, b] = lab
+        start += len(rows)
+    return labels
 
 
 # ---------------------------------------------------------------------------------------------- settings record

@@ -29,7 +29,7 @@ from ..camera import Camera
 from ..sh import C0
 from ..splats import Splats
 from . import positions
-from .codec import Quantized, position_levels, step_factor
+from .codec import Quantized, gather_sh, position_levels, step_factor
 from .significance import significance_cameras
 
 VIEWS = 24
@@ -72,6 +72,12 @@ class _QuantizedParams(torch.nn.Module):
         band = torch.repeat_interleave(torch.arange(1, degree + 1),
                                        torch.tensor([2 * b + 1 for b in range(1, degree + 1)], dtype=torch.long))
         self.sh_mask = (band[None, :] <= torch.from_numpy(q.sh_degrees)[:, None]).to(torch.float64)[..., None]
+        self.vq = q.sh_codebooks is not None
+        if self.vq:  # the codebooks are learnt (one step for all entries); the labels stay
+            self.NAMES = (*self.NAMES[:-1], "sh_codebook")
+            sh_step = pr["step"]["sh"] * step_factor(np.zeros(1), pr["quality"])[0]
+            self.book_offsets = np.cumsum([0] + [b.size for b in q.sh_codebooks])
+            self.sh_step_vq = sh_step
         # in steps; a position's reconstruction points are the cell centres, so its "integer" is cell - 1/2
         start = {
             "cells": (s.means - self.origin) / self.pos_step - 0.5,
@@ -81,6 +87,9 @@ class _QuantizedParams(torch.nn.Module):
             "colors": (s.sh[:, 0] * C0 + 0.5) / self.step["color"][:, None],
             "sh": s.sh[:, 1:] / self.step["sh"][:, None, None],
         }
+        if self.vq:
+            start["sh_codebook"] = torch.from_numpy(np.concatenate([b.reshape(-1) for b in q.sh_codebooks])
+                                                    .astype(np.float64))
         self.base, self.frozen = {}, {}
         for name in self.NAMES:
             self.base[name], v = _soft_rounding(start[name])
@@ -123,10 +132,19 @@ class _QuantizedParams(torch.nn.Module):
         # alpha = 1 (stored exactly) would make the logit infinite and its gradient undefined
         logits = torch.logit(torch.exp(log_alpha).clamp(max=1 - 1e-7))
         color = u["colors"] * self.step["color"][:, None]
-        sh = u["sh"] * self.step["sh"][:, None, None] * self.sh_mask
+        sh = self._vq_sh(u["sh_codebook"]) if self.vq else u["sh"] * self.step["sh"][:, None, None] * self.sh_mask
         dc = ((color - 0.5) / C0)[:, None]
         return Splats(means=means, quats=torch.cat([w, xyz], 1), log_scales=log_scales, opacity_logits=logits,
                       sh=torch.cat([dc, sh], 1))
+
+    def _vq_sh(self, flat: Tensor) -> Tensor:
+        """(N, K - 1, 3) SH gathered from the (flattened) codebooks in ``flat`` by the fixed labels."""
+        parts = []
+        for b in range(1, len(self.q.sh_codebooks) + 1):
+            book = flat[self.book_offsets[b - 1]:self.book_offsets[b]].reshape(-1, 2 * b + 1, 3)
+            labels = torch.from_numpy(self.q.sh_labels[:, b - 1])
+            parts.append(book[labels.clamp_min(0)] * (labels >= 0).to(flat.dtype)[:, None, None])
+        return torch.cat(parts, 1) * self.sh_step_vq
 
     def quantized(self) -> Quantized:
         """The learnt integers as a :class:`Quantized`, re-sorted into Morton order. A splat whose scales
@@ -134,7 +152,14 @@ class _QuantizedParams(torch.nn.Module):
         with torch.no_grad():
             ints = {k: v.numpy().astype(np.int64) for k, v in self.values(hard=True).items()}
         q = self.q
-        ints["sh"] = ints["sh"] * self.sh_mask.numpy().astype(np.int64)
+        books = q.sh_codebooks
+        if self.vq:
+            flat = ints.pop("sh_codebook")
+            books = [flat[self.book_offsets[b]:self.book_offsets[b + 1]].reshape(book.shape)
+                     for b, book in enumerate(q.sh_codebooks)]
+            ints["sh"] = gather_sh(q.sh_labels, books, q.sh_degree)
+        else:
+            ints["sh"] = ints["sh"] * self.sh_mask.numpy().astype(np.int64)
         p = position_levels(ints["scales"], q.levels, q.params)
         cells = ints["cells"]
         moved = p != self.p
@@ -149,6 +174,7 @@ class _QuantizedParams(torch.nn.Module):
         return replace(q, levels=q.levels[order], scales=ints["scales"][order], rotations=ints["rotations"][order],
                        cells=cells[order], cell_bits=cell_bits, colors=ints["colors"][order],
                        opacities=ints["opacities"][order], sh_degrees=q.sh_degrees[order], sh=ints["sh"][order],
+                       sh_labels=q.sh_labels[order] if q.sh_labels is not None else None, sh_codebooks=books,
                        source=q.source[order] if q.source is not None else None,
                        continuous=continuous[rows])
 

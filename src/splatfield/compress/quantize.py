@@ -83,3 +83,27 @@ def weighted_kmeans(x: torch.Tensor, weights: torch.Tensor, k: int, iters: int =
             worst = (best.clamp_min(0) * w).argsort(descending=True)[: len(dead)]
             c[dead] = x[worst]
     return c, labels
+
+
+def vector_quantize(x: torch.Tensor, weights: torch.Tensor, k: int, iters: int = 8, train_rows: int = 32768,
+                    seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+    """A k-entry codebook for the rows of ``x`` and each row's nearest entry.
+
+    The codebook is learnt by :func:`weighted_kmeans` on at most ``train_rows`` rows drawn at random (Lloyd on
+    every row costs N k F per iteration: the slowness splat-transform's SOG palette is known for), then every
+    row is assigned to its nearest entry.
+
+    Returns:
+        centroids (k, F) and labels (N,) int64.
+    """
+    n = len(x)
+    k = min(k, n)
+    g = torch.Generator().manual_seed(seed)
+    rows = torch.randperm(n, generator=g)[:train_rows] if n > train_rows else torch.arange(n)
+    c, _ = weighted_kmeans(x[rows], weights[rows], k, iters=iters, seed=seed)
+    labels = torch.empty(n, dtype=torch.int64)
+    cn = (c * c).sum(1)
+    for start in range(0, n, 16384):
+        xs = x[start:start + 16384]
+        labels[start:start + 16384] = ((xs * xs).sum(1, keepdim=True) - 2 * xs @ c.T + cn[None]).argmin(1)
+    return c, labels
