@@ -42,3 +42,17 @@ def test_scores_are_significance_times_normalised_volume_to_the_tenth():
     expected = sig * (vol / np.quantile(vol, 0.1)) ** 0.1
     assert np.allclose(significance.significance_scores(s, cams), expected, rtol=1e-6)
     assert len(cams) == 3 and len({round(float(c.center[1]), 6) for c in cams}) == 3  # three elevations
+
+
+def test_learnt_mask_drops_hidden_gaussians_and_keeps_visible_ones():
+    import splatfield as sf
+
+    # an opaque wall, a Gaussian hidden right behind it, and one beside it in plain view
+    means = torch.tensor([[0.0, 0.0, 0.0], [0.0, 0.0, 0.3], [1.2, 0.0, 0.0]])
+    log_scales = torch.tensor([[-0.2, -0.2, -3.0], [-2.0, -2.0, -2.0], [-1.5, -1.5, -1.5]])
+    s = sf.Splats(means=means, quats=torch.tensor([[1.0, 0, 0, 0]] * 3), log_scales=log_scales,
+                  opacity_logits=torch.tensor([8.0, 4.0, 4.0]), sh=torch.tensor([[[1.0, 0.0, -1.0]]] * 3))
+    cam = sf.Camera.look_at([0.3, 0.0, -4.0], [0.3, 0.0, 0.0], [0.0, -1.0, 0.0], 64, 48, 50.0)
+    target = sf.render(s, cam).rgb
+    keep = prune.learn_mask(s, [cam], [target], steps=60, weight=0.002)
+    np.testing.assert_array_equal(keep, [True, False, True])

@@ -81,6 +81,9 @@ class Settings:
         views: orbit views for significance, spread over three elevations.
         view_width, view_height: their size in pixels.
         sh_refit: refit kept SH bands over the directions the Gaussian is seen from (else truncate).
+        mask_steps: when > 0, also learn a Compact3DGS keep-mask for this many steps on the significance
+            views (:func:`~splatfield.compress.prune.learn_mask`); masked-out Gaussians are pruned at every
+            quality.
         sh_vq: code SH bands with one significance-weighted k-means codebook per band (shared steps)
             instead of per-splat scalar steps (see docs/COMPRESSION.md for when it pays: rarely).
     """
@@ -92,6 +95,7 @@ class Settings:
     view_height: int = 240
     sh_refit: bool = True
     sh_vq: bool = False
+    mask_steps: int = 0
 
     def __post_init__(self) -> None:
         if not 1 <= self.levels <= 16:
@@ -184,6 +188,13 @@ def analyse(splats: Splats, settings: Settings = Settings(), cameras: Sequence[C
     cams = significance_cameras(s, settings.views, settings.view_width, settings.view_height, cameras) \
         if needs_scores or settings.sh_refit else []
     sig = global_significance(s.to(dtype=torch.float32), cams, on_view) if needs_scores else None
+    if settings.mask_steps and sig is not None:
+        from ..render import render
+        from .prune import learn_mask
+
+        with torch.no_grad():
+            targets = [render(s.to(dtype=torch.float32), c).rgb for c in cams]
+        sig = np.where(learn_mask(s, cams, targets, settings.mask_steps), sig, 0.0)
     centres = np.array([c.center for c in cams]).reshape(-1, 3) if settings.sh_refit else np.zeros((0, 3))
     return Analysis(s, sig, centres, len(splats), settings)
 
