@@ -64,6 +64,7 @@ def allocation(args) -> None:
     scenes = validation_set(small=True)
     print("| scene | q | attribute | bits/splat | PSNR of this attribute alone (dB) |")
     print("|---|---|---|---|---|")
+    measured: dict[tuple[str, str], dict[float, tuple[float, float]]] = {}
     for name, scene in scenes.items():
         a = codec.analyse(scene, codec.Settings(prune=False, views=12, view_width=320, view_height=240))
         cams = sf.orbit_cameras(scene, 4, 480, 360)
@@ -80,7 +81,21 @@ def allocation(args) -> None:
                 if attr == "sh":
                     bits += 8 * len(sizes.get("sh_degrees", b"")) / len(qs)
                 mse = _mse(_renders(_mixed(a.splats, pred, qs.source, attr), cams), ref)
+                measured.setdefault((name, attr), {})[q] = (bits, mse)
                 print(f"| {name} | {q} | {attr} | {bits:.2f} | {_psnr(mse):.2f} |", flush=True)
+    if len(args.q) == 2:  # rate-distortion slopes between the two qualities, relative to the colours'
+        lo, hi = sorted(args.q)
+        print(f"\nSlope -dMSE/dbits between q = {lo:g} and {hi:g}, relative to the colours' (1 = balanced; above 1: "
+              "the attribute should get finer steps):\n")
+        print("| scene | " + " | ".join(ATTRS) + " |")
+        print("|---|" + "---|" * len(ATTRS))
+        for name in scenes:
+            def slope(attr, name=name):
+                (b0, m0), (b1, m1) = measured[(name, attr)][lo], measured[(name, attr)][hi]
+                return (m0 - m1) / max(b1 - b0, 1e-9)
+            ref_slope = slope("colors")
+            cells = [f"{slope(a) / ref_slope:.2f}" if (name, a) in measured else "" for a in ATTRS]
+            print(f"| {name} | " + " | ".join(cells) + " |")
 
 
 def sweep(args) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import warnings
 from enum import Enum
 from pathlib import Path
 from typing import Annotated
@@ -11,6 +12,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from ..errors import SplatfieldWarning
 from ._app import CamerasOption, SpzFrame, SpzFrameOption, _check_destination, _load, _progress, app, console
 
 
@@ -68,6 +70,11 @@ def compress(
                      on_stage=lambda name: progress.update(task, description=name))
     write(result, str(dst))
     summary = result.summary()
+    if summary["met_target"] is False:
+        bound = f" and LPIPS <= {summary['max_lpips']}" if summary["max_lpips"] is not None else ""
+        warnings.warn(f"the target ({summary['target_psnr']} dB{bound}) was not reached even at the highest "
+                      f"quality; the file holds {summary['psnr']:.2f} dB, LPIPS {summary['lpips']:.4f}",
+                      SplatfieldWarning, stacklevel=1)
     if as_json:
         print(json.dumps({"file": str(dst), **summary}, indent=1))
         return

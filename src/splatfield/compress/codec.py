@@ -3,22 +3,23 @@
 Pipeline (each step also usable alone):
 
 1. :func:`analyse` (independent of the quality): drops Gaussians that can never show (opacity < 1/255),
-   canonicalises each ellipsoid (scales sorted, the rotation of the 24 equivalent ones nearest the
-   identity) and computes each Gaussian's significance on auto-framed views
-   (:mod:`~splatfield.compress.significance`).
-2. :func:`quantize` at quality ``q``: importance ``lambda_i = 0.5 log2(S_ref / S_i)`` (``S_ref`` a high
-   quantile of the scores); Gaussians with ``lambda_i > PRUNE_MARGIN + PRUNE_SLOPE q`` (on LightGaussian's
-   pruning score) are pruned; the rest (lambda on their error weight, significance x opacity) get level
-   ``l_i = clamp(floor(lambda_i), 0, levels - 1)`` and every quantisation step of theirs is ``2^(l_i - q)``
-   times the base step of its attribute. The exponent 0.5 is high-rate theory's optimum: a value whose
-   errors weigh w needs a step proportional to w^-1/2, and a Gaussian's errors weigh as much as its
-   significance. SH bands are kept per Gaussian (:mod:`~splatfield.compress.sh_reduce`) and refit.
+   canonicalises each ellipsoid (scales sorted in descending order; of the four rotations left, the one
+   nearest the identity, w >= 0) and computes each Gaussian's significance S_i, the sum of alpha x T over
+   the pixels of auto-framed views (:mod:`~splatfield.compress.significance`).
+2. :func:`quantize` at quality ``q``: Gaussians whose LightGaussian score (S_i x normalised volume^0.1)
+   is more than ``PRUNE_MARGIN + PRUNE_SLOPE q`` octaves (in 0.5 log2 units) below the reference are pruned.
+   The rest get a level ``l_i = clamp(floor(0.5 log2(w_ref / w_i)), 0, levels - 1)`` from their error
+   weight w_i = S_i x opacity (about the sum of (alpha_i T_i)^2: how much an error of theirs shows), and every
+   quantisation step of theirs is ``min(2^(l_i - q), MAX_STEP_FACTOR)`` times its attribute's base step. The
+   exponent 0.5 is high-rate theory's optimum: a value whose errors weigh w needs a step proportional to
+   w^-1/2. SH bands are kept per Gaussian and refit (:mod:`~splatfield.compress.sh_reduce`).
 3. :func:`to_streams` / :func:`from_streams`: the integers entropy coded (:mod:`~splatfield.compress.entropy`,
    one model per attribute component and level), positions as Morton-ordered cells with a precision per
    splat (:mod:`~splatfield.compress.positions`).
 4. :func:`dequantize`: the decoded scene, the same function for the encoder's prediction and the decoder.
 
-Base steps at quality 0 (the ``STEP_*`` constants), and how they were chosen: docs/COMPRESSION.md.
+Base steps at quality 0 (the ``STEP_*`` constants), and the validation experiments that set them:
+docs/COMPRESSION.md.
 """
 
 from __future__ import annotations

@@ -79,10 +79,14 @@ class CompressResult:
     def summary(self) -> dict[str, Any]:
         """JSON-ready figures (what `splatfield compress --json` prints)."""
         ply = ply_bytes(self.input_count, self.sh_degree)
+        target, bound = self.record.get("target_psnr"), self.record.get("max_lpips")
+        met = None if target is None or self.psnr is None else (
+            self.psnr >= target and (bound is None or (self.lpips is not None and self.lpips <= bound)))
         return {
             "bytes": len(self.data), "splats": self.input_count, "kept_splats": len(self.decoded),
             "bytes_per_splat": self.bytes_per_splat, "ply_bytes": ply, "ratio_vs_ply": ply / max(len(self.data), 1),
             "quality": self.quality, "psnr": self.psnr, "ssim": self.ssim, "lpips": self.lpips,
+            "target_psnr": target, "max_lpips": bound, "met_target": met,
             "streams": self.stream_bytes, "probes": [asdict(p) for p in self.probes], "seconds": self.seconds,
         }
 
