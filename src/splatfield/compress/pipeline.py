@@ -36,7 +36,7 @@ class Preset:
 PRESETS = {
     "small": Preset(psnr=38.5, lpips=0.018, start=-3.5),
     "balanced": Preset(psnr=45.5, lpips=0.0045, start=-2.0),
-    "high": Preset(psnr=60.0, lpips=0.001, start=0.0),
+    "high": Preset(psnr=62.0, lpips=0.001, start=0.0),
 }
 DEFAULT_PRESET = "balanced"
 FINETUNE_HEADROOM = 0.15  # fine-tuning first tries this much lower quality than the search found
