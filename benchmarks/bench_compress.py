@@ -108,7 +108,7 @@ def bench_scene(name: str, src: Path, count: int, args) -> dict:
 
 
 def report(results: list[dict]) -> None:
-    from splatfield.compress.pipeline import ply_bytes
+    from splatfield.compress.result import ply_bytes
     from splatfield.imageio import save_image
     from splatfield.plots import xy_plot
 

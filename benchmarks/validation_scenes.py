@@ -174,8 +174,8 @@ def capture_like(n: int = 30000, sh_degree: int = 3, seed: int = 0, sh_strength:
         sh[:, b * b:(b + 1) ** 2] = c * norm[:, None, None]
     perm = rng.permutation(n)  # trained files come in no particular order
     q = quats * rng.uniform(0.5, 2.0, (n, 1))  # and with unnormalised quaternions
-    return Splats.from_numpy(means[perm], q[perm] * np.where(rng.random((n, 1)) < 0.5, -1, 1), log_scales[perm],
-                             opac[perm], sh[perm])
+    return Splats.from_numpy(means=means[perm], quats=q[perm] * np.where(rng.random((n, 1)) < 0.5, -1, 1),
+                             log_scales=log_scales[perm], opacity_logits=opac[perm], sh=sh[perm])
 
 
 def _untied(s: Splats) -> Splats:

@@ -10,7 +10,8 @@ import torch
 import splatfield as sf
 from conftest import TINY_SETTINGS
 from splatfield.compress import codec, container
-from splatfield.compress.pipeline import compress, ply_bytes
+from splatfield.compress.pipeline import compress
+from splatfield.compress.result import ply_bytes
 from splatfield.errors import SplatFormatError
 from splatfield.geometry import quat_to_rotmat
 

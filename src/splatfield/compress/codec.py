@@ -375,7 +375,7 @@ def dequantize(q: Quantized) -> Splats:
     log_alpha = np.minimum(scale_ints(q.opacities, st["log_opacity"] * f), 0.0)
     with np.errstate(divide="ignore"):
         logits = log_alpha - np.log(-np.expm1(log_alpha))  # log(a / (1 - a)); +inf at a = 1
-    return Splats.from_numpy(means, quats, log_scales, logits, sh)
+    return Splats.from_numpy(means=means, quats=quats, log_scales=log_scales, opacity_logits=logits, sh=sh)
 
 
 # ---------------------------------------------------------------------------------------------- streams
@@ -555,16 +555,3 @@ def settings_record(q: Quantized, settings: Settings, extra: dict[str, Any] | No
     """What the container's settings JSON holds: decoding parameters, the settings used and ``extra``."""
     return {"params": q.params, "settings": asdict(settings), **q.info, **(extra or {})}
 
-
-def decode_file(path: str) -> Splats:
-    """Decode an .sfz file stream by stream (bounded memory: one stream and the output at a time).
-
-    Raises:
-        SplatFormatError: not an .sfz file, truncated, or a stream that is corrupt (each named).
-    """
-    with SfzReader(path) as reader:
-        if reader.header.codec == "latent":
-            from .latent import from_reader
-
-            return from_reader(reader)
-        return dequantize(from_streams(reader))

@@ -101,7 +101,7 @@ def from_reader(reader: container.SfzReader) -> Splats:
 def compress_latent(splats: Splats, quality: float = 0.0, measure: bool = True,
                     on_stage: Callable[[str], None] | None = None):
     """A :class:`~splatfield.compress.pipeline.CompressResult` for the latent codec at ``quality``."""
-    from .pipeline import CompressResult, fidelity_cameras, measure_fidelity
+    from .result import CompressResult, fidelity_cameras, measure_fidelity
     from .search import Fidelity, render_all
 
     stage = on_stage or (lambda _: None)

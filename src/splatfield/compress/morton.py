@@ -1,7 +1,9 @@
-"""3-D Morton (Z-order) codes: the bits of three integer coordinates interleaved, x lowest.
+"""3-D Morton (Z-order) codes: the bits of three integer coordinates interleaved, x lowest, 21 bits per axis,
+exactly invertible (the position stream stores these codes' differences and must recover every cell).
 
 Sorting points by their Morton code puts points that are close in space mostly close in the sequence, so
-the differences of consecutive codes are small numbers: the position stream codes those differences.
+the differences of consecutive codes are small numbers. ``splatfield.morton`` is a different tool: the
+10-bit-per-axis ordering splat-transform uses for SOG and compressed PLY, which sorts but cannot decode.
 """
 
 from __future__ import annotations

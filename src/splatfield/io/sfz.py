@@ -15,9 +15,9 @@ from ._writing import checked_for_writing
 
 def read(path: str | os.PathLike) -> Splats:
     """Decode an .sfz file. Raises SplatFormatError (naming the bad stream) for corrupt or truncated files."""
-    from ..compress.codec import decode_file
+    from ..compress.pipeline import decode
 
-    return decode_file(str(path))
+    return decode(str(path))
 
 
 def write(splats: Splats, path: str | os.PathLike, preset: str = "balanced", **options: Any) -> None:
