@@ -2,6 +2,9 @@
 
     python benchmarks/codec_design.py allocation   # each attribute's distortion and bits, others exact
     python benchmarks/codec_design.py sweep        # PSNR / bytes over the quality knob, per scene
+    python benchmarks/codec_design.py rd           # bytes at 38 / 45 / 52 dB for a variant (--set, --settings)
+    python benchmarks/codec_design.py coders       # bytes per stream: zstd, rANS, the smaller
+    python benchmarks/codec_design.py finetune     # fidelity before / after fine-tuning
 
 Printed as markdown; docs/COMPRESSION.md quotes these tables with the command beside each.
 """
@@ -161,9 +164,67 @@ def rd(args) -> None:
         f"**{float(np.exp(np.nanmean(np.log(totals[t])))):.2f}**" for t in targets) + " | |")
 
 
+def coders(args) -> None:
+    """Bytes of each stream with zstd only, rANS only and the smaller of the two (the codec's choice)."""
+    from splatfield.compress import entropy
+
+    scenes = validation_set(small=args.small)
+    print("| scene | q | stream | zstd | rANS | chosen |")
+    print("|---|---|---|---|---|---|")
+    original = entropy.encode_ints
+    for name, scene in scenes.items():
+        a = codec.analyse(scene)
+        for q in args.q:
+            qs = codec.quantize(a, q)
+            sizes = {}
+            for coder in ("zstd", "rans", "auto"):
+                def forced(values, contexts=None, n_contexts=1, coder=coder, **_):
+                    try:
+                        return original(values, contexts, n_contexts, coder=coder)
+                    except ValueError:  # rANS cannot take a context spanning 2^24 values: zstd then
+                        return original(values, contexts, n_contexts, coder="zstd")
+                codec.encode_ints = forced
+                codec.positions.encode_ints = forced
+                sizes[coder] = {k: len(v) for k, v in codec.to_streams(qs)}
+            codec.encode_ints = codec.positions.encode_ints = original
+            for stream in sizes["auto"]:
+                print(f"| {name} | {q:g} | {stream} | {sizes['zstd'][stream]} | {sizes['rans'][stream]} | "
+                      f"{sizes['auto'][stream]} |", flush=True)
+            print(f"| {name} | {q:g} | **all** | {sum(sizes['zstd'].values())} | {sum(sizes['rans'].values())} | "
+                  f"{sum(sizes['auto'].values())} |", flush=True)
+
+
+def finetuning(args) -> None:
+    """PSNR / LPIPS / bytes before and after fine-tuning (compare-style views; training uses others)."""
+    from splatfield.compress import finetune
+
+    scenes = validation_set(small=True)
+    print("| scene | q | steps | PSNR before | PSNR after | LPIPS before | LPIPS after | bytes before | bytes after |"
+          " seconds |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for name in ("capture_sh0_s1", "capture_sh3_s2", "capture_sh1_s4"):
+        scene = scenes[name]
+        a = codec.analyse(scene)
+        cams = sf.orbit_cameras(scene, 8, 640, 480)
+        ref = _renders(scene, cams)
+        for q in args.q:
+            qs = codec.quantize(a, q)
+            before = _renders(codec.dequantize(qs), cams)
+            t = time.perf_counter()
+            tuned = finetune.finetune(qs, args.steps, scene)
+            dt = time.perf_counter() - t
+            after = _renders(codec.dequantize(tuned), cams)
+            lp = [float(np.mean([float(metrics.lpips(x, y)) for x, y in zip(im, ref, strict=True)]))
+                  for im in (before, after)]
+            size = [sum(len(b) for _, b in codec.to_streams(x)) for x in (qs, tuned)]
+            print(f"| {name} | {q:g} | {args.steps} | {_psnr(_mse(before, ref)):.2f} | {_psnr(_mse(after, ref)):.2f} | "
+                  f"{lp[0]:.4f} | {lp[1]:.4f} | {size[0]} | {size[1]} | {dt:.0f} |", flush=True)
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
-    p.add_argument("experiment", choices=["allocation", "sweep", "rd"])
+    p.add_argument("experiment", choices=["allocation", "sweep", "rd", "coders", "finetune"])
+    p.add_argument("--steps", type=int, default=300)
     p.add_argument("--set", nargs="*", default=[], help="codec constants, e.g. STEP_POSITION=0.0156")
     p.add_argument("--settings", nargs="*", default=[], help="Settings fields, e.g. levels=1")
     p.add_argument("--q", type=float, nargs="+", default=[0.0])
@@ -172,7 +233,8 @@ def main() -> None:
     p.add_argument("--width", type=int, default=640)
     p.add_argument("--height", type=int, default=480)
     args = p.parse_args()
-    {"allocation": allocation, "sweep": sweep, "rd": rd}[args.experiment](args)
+    experiments = {"allocation": allocation, "sweep": sweep, "rd": rd, "coders": coders, "finetune": finetuning}
+    experiments[args.experiment](args)
 
 
 if __name__ == "__main__":
