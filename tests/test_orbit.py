@@ -105,3 +105,16 @@ def test_robust_bounds_ignore_floaters():
     pts = _scene(1.0, (1, 1, 1))
     lo, hi = robust_bounds(pts)
     assert np.all(lo > np.array([3, -2, 7]) - 1.01) and np.all(hi < np.array([3, -2, 7]) + 1.01)
+
+
+def test_azimuth_offset_turns_the_ring():
+    pts = np.random.default_rng(0).normal(size=(500, 3))
+    base = orbit_cameras(pts, 4, 64, 48, elevation_degrees=0.0)
+    turned = orbit_cameras(pts, 4, 64, 48, elevation_degrees=0.0, azimuth_degrees=90.0)
+    # a quarter turn of a 4-view ring is the same ring, shifted by one view
+    for i in range(4):
+        assert np.allclose(turned[i].center, base[(i + 1) % 4].center, atol=1e-9)
+    half = orbit_cameras(pts, 4, 64, 48, elevation_degrees=0.0, azimuth_degrees=45.0)
+    centre = (base[0].center + base[2].center) / 2
+    a, b = base[0].center - centre, half[0].center - centre
+    assert math.degrees(math.acos(np.dot(a, b) / np.linalg.norm(a) / np.linalg.norm(b))) == pytest.approx(45.0)
