@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from _scenes import TINY_SETTINGS
 
 import splatfield as sf
-from conftest import TINY_SETTINGS
 from splatfield.compress import codec, container
 from splatfield.compress.pipeline import compress
 from splatfield.compress.result import ply_bytes

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from _scenes import TINY_SETTINGS, surface_scene
+
 import splatfield as sf
-from conftest import TINY_SETTINGS, surface_scene
 from splatfield.compress import codec, finetune
 from splatfield.compress.search import mean_psnr, render_all
 

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import pytest
+from _scenes import surface_scene
 
 import splatfield as sf
-from conftest import surface_scene
 from splatfield.compress import container
 from splatfield.compress.latent import compress_latent
 from splatfield.errors import SplatFormatError

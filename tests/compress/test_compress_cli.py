@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import json
 
+from _scenes import surface_scene
+
 import splatfield as sf
-from conftest import surface_scene
 from splatfield.cli import main
 
 
