@@ -5,7 +5,12 @@ generated validation scenes: bytes, fidelity (`splatfield compare` of the decode
 Every number comes from the command printed beside it, run as a subprocess (times are wall times of the whole
 command, Python start-up included). Usage:
 
-    python benchmarks/bench_compress.py [--scenes biker tile_lod1 ...] [--no-finetune] [--quick]
+    python benchmarks/bench_compress.py [--scenes biker tile_lod1 ...] [--no-finetune] [--quick] [--resume]
+
+Results are saved after every scene (docs/compression/results.json); ``--resume`` keeps the scenes already
+there instead of measuring them again (a run cut short by something else goes on where it stopped; the
+environment variable BENCH_RESUME=1 does the same for `benchmarks/run_all.py compress`). SPLAT_TRANSFORM may
+point at a splat-transform executable elsewhere than node_modules/.bin.
 
 The issue's bars: balanced >= 45 dB, LPIPS <= 0.005, <= 0.7x SOG's bytes; small >= 38 dB, LPIPS <= 0.02,
 <= 0.35x SOG; high: fidelity >= SOG's at <= SOG's bytes; biker compresses in <= 60 s (no fine-tuning),
@@ -28,7 +33,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 DATA = Path(os.environ.get("SPLATFIELD_DATA", ROOT.parent / "shared" / "data")) / "scenes"
 OUT = ROOT / "docs" / "compression"
-ST = ROOT / "node_modules" / ".bin" / "splat-transform"
+# splat-transform from the repository's npm install, or wherever SPLAT_TRANSFORM points
+ST = Path(os.environ.get("SPLAT_TRANSFORM", ROOT / "node_modules" / ".bin" / "splat-transform"))
 SHARED = {"biker": "biker.compressed.ply", "tile_lod1": "tile_lod1_sh3.ply", "tile_lod2": "tile_lod2_sh3.ply",
           "fruit_drops": "fruit_drops_sh3.ply"}
 SWEEP = (35.0, 40.0, 50.0, 55.0)
@@ -89,21 +95,30 @@ def measure_peer(src: Path, work: Path, fmt: str) -> dict:
 
 
 def bench_scene(name: str, src: Path, count: int, args) -> dict:
-    rows = []
+    rows: list[dict] = []
+
+    def log() -> None:
+        r = rows[-1]
+        print(f"  {name}: {r['label']}: {r['bytes']:,} bytes, {r['psnr']:.2f} dB, LPIPS {r['lpips']:.4f}, "
+              f"{r['seconds']:.1f} s", file=sys.stderr, flush=True)
+
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         for fmt in ("sog", "spz", "compressed.ply"):
             rows.append(measure_peer(src, work, fmt))
-            print(f"  {name}: {rows[-1]['label']} done", file=sys.stderr, flush=True)
+            log()
         for preset in ("small", "balanced", "high"):
             rows.append(measure_ours(src, work, preset, ["--preset", preset]))
-            print(f"  {name}: {preset} done", file=sys.stderr, flush=True)
+            log()
         for target in () if args.quick else SWEEP:
             rows.append(measure_ours(src, work, f"target_{target:g}", ["--target-psnr", f"{target:g}"]))
+            log()
         if not args.quick:
             rows.append(measure_ours(src, work, "latent", ["--codec", "latent"]))
+            log()
         if args.finetune and name in args.finetune_scenes:
             rows.append(measure_ours(src, work, "balanced_ft500", ["--preset", "balanced", "--finetune", "500"]))
+            log()
     return {"scene": name, "file": src.name, "splats": count, "input_bytes": src.stat().st_size, "rows": rows}
 
 
@@ -135,7 +150,6 @@ def report(results: list[dict]) -> None:
         img = xy_plot(series, f"{res['scene']}: rate-distortion (compare, 8 views 640x480)", "bytes per splat",
                       "PSNR (dB)", size=(720, 440))
         save_image(img, OUT / f"rd_{res['scene']}.png")
-    (OUT / "results.json").write_text(json.dumps(results, indent=1))
 
 
 def validation_files(work: Path) -> dict[str, Path]:
@@ -157,12 +171,16 @@ def main() -> None:
     p.add_argument("--quick", action="store_true", help="presets only (no sweep, no latent)")
     p.add_argument("--no-finetune", dest="finetune", action="store_false")
     p.add_argument("--finetune-scenes", nargs="*", default=["biker", "fruit_drops"])
+    p.add_argument("--resume", action="store_true", help="keep the scenes already in results.json")
     args = p.parse_args()
     if not ST.exists():
         print(f"skipped: {ST} not found (npm install)")
         return
     import splatfield as sf
 
+    saved = OUT / "results.json"
+    resume = args.resume or os.environ.get("BENCH_RESUME") == "1"
+    done = {r["scene"]: r for r in json.loads(saved.read_text())} if resume and saved.exists() else {}
     results = []
     with tempfile.TemporaryDirectory() as keep:
         files = {k: DATA / v for k, v in SHARED.items() if k in args.scenes and (DATA / v).exists()}
@@ -170,7 +188,11 @@ def main() -> None:
             files |= validation_files(Path(keep))
         for name, path in files.items():
             print(f"{name} ...", file=sys.stderr, flush=True)
-            results.append(bench_scene(name, path, len(sf.load(path)), args))
+            results.append(done[name] if name in done else bench_scene(name, path, len(sf.load(path)), args))
+            OUT.mkdir(parents=True, exist_ok=True)
+            tmp = saved.with_suffix(".tmp")
+            tmp.write_text(json.dumps(results, indent=1))
+            tmp.replace(saved)
     print("All fidelity figures: `splatfield compare ORIGINAL DECODED --json` (8 orbit views at 640x480, framed on "
           "the original); .sfz files decoded with `splatfield convert X.sfz X.ply`. Times are wall times of the "
           f"command on a machine shared with other developers ({os.cpu_count()} cores). Command lines: "
