@@ -122,12 +122,49 @@ def bench_scene(name: str, src: Path, count: int, args) -> dict:
     return {"scene": name, "file": src.name, "splats": count, "input_bytes": src.stat().st_size, "rows": rows}
 
 
+def _bars(results: list[dict]) -> None:
+    """One line per scene and preset: the issue's bar, the measured figures, met or missed."""
+    print("\n### The bars\n")
+    print("| scene | preset | bar | measured | met |")
+    print("|---|---|---|---|---|")
+    for res in results:
+        rows = {r["label"]: r for r in res["rows"]}
+        sog = rows["SOG"]
+        for preset, psnr, lpips, ratio in (("small", 38.0, 0.02, 0.35), ("balanced", 45.0, 0.005, 0.7)):
+            r = rows[preset]
+            x = r["bytes"] / sog["bytes"]
+            ok = r["psnr"] >= psnr and r["lpips"] <= lpips and x <= ratio
+            print(f"| {res['scene']} | {preset} | >= {psnr:g} dB, LPIPS <= {lpips:g}, <= {ratio:g}x SOG | "
+                  f"{r['psnr']:.2f} dB, LPIPS {r['lpips']:.4f}, {x:.3f}x SOG | {'yes' if ok else '**no**'} |")
+        r = rows["high"]
+        ok = r["psnr"] >= sog["psnr"] and r["bytes"] <= sog["bytes"]
+        print(f"| {res['scene']} | high | >= SOG's {sog['psnr']:.2f} dB, <= SOG's {sog['bytes']:,} bytes | "
+              f"{r['psnr']:.2f} dB, {r['bytes']:,} bytes ({r['bytes'] / sog['bytes']:.3f}x) | "
+              f"{'yes' if ok else '**no**'} |")
+    for res in results:
+        if res["scene"] != "biker":
+            continue
+        rows = {r["label"]: r for r in res["rows"]}
+        b = rows["balanced"]
+        print(f"\nSpeed (biker, {res['splats']:,} splats): `{b['command']}` {b['seconds']:.1f} s wall (bar 60 s; "
+              f"fidelity report included); decoding (`sf.load` of the .sfz) {b['decode_seconds']:.2f} s (bar 3 s), "
+              f"`splatfield convert` to PLY {b['convert_seconds']:.1f} s wall.")
+        if "balanced_ft500" in rows:
+            f = rows["balanced_ft500"]
+            print(f"With `--finetune 500`: {f['seconds']:.0f} s wall (bar 15 min), {f['bytes']:,} bytes, "
+                  f"{f['psnr']:.2f} dB, LPIPS {f['lpips']:.4f}.")
+
+
 def report(results: list[dict]) -> None:
     from splatfield.compress.result import ply_bytes
     from splatfield.imageio import save_image
     from splatfield.plots import xy_plot
 
     OUT.mkdir(parents=True, exist_ok=True)
+    print("All fidelity figures: `splatfield compare ORIGINAL DECODED --json` (8 orbit views at 640x480, framed on "
+          "the original); .sfz files decoded with `splatfield convert X.sfz X.ply`. Times are wall times of the "
+          f"command on a machine shared with other developers ({os.cpu_count()} cores). Command lines: "
+          f"{shlex.quote('python benchmarks/bench_compress.py')} runs them all.")
     for res in results:
         rows, n = res["rows"], res["splats"]
         sog = next(r for r in rows if r["label"] == "SOG")
@@ -150,6 +187,8 @@ def report(results: list[dict]) -> None:
         img = xy_plot(series, f"{res['scene']}: rate-distortion (compare, 8 views 640x480)", "bytes per splat",
                       "PSNR (dB)", size=(720, 440))
         save_image(img, OUT / f"rd_{res['scene']}.png")
+        print(f"\n![rate-distortion, {res['scene']}](../compression/rd_{res['scene']}.png)")
+    _bars([r for r in results if r["scene"] in SHARED])
 
 
 def validation_files(work: Path) -> dict[str, Path]:
@@ -172,6 +211,7 @@ def main() -> None:
     p.add_argument("--no-finetune", dest="finetune", action="store_false")
     p.add_argument("--finetune-scenes", nargs="*", default=["biker", "fruit_drops"])
     p.add_argument("--resume", action="store_true", help="keep the scenes already in results.json")
+    p.add_argument("--report-only", action="store_true", help="print the report of results.json, measure nothing")
     args = p.parse_args()
     if not ST.exists():
         print(f"skipped: {ST} not found (npm install)")
@@ -179,6 +219,9 @@ def main() -> None:
     import splatfield as sf
 
     saved = OUT / "results.json"
+    if args.report_only:
+        report(json.loads(saved.read_text()))
+        return
     resume = args.resume or os.environ.get("BENCH_RESUME") == "1"
     done = {r["scene"]: r for r in json.loads(saved.read_text())} if resume and saved.exists() else {}
     results = []
@@ -193,10 +236,6 @@ def main() -> None:
             tmp = saved.with_suffix(".tmp")
             tmp.write_text(json.dumps(results, indent=1))
             tmp.replace(saved)
-    print("All fidelity figures: `splatfield compare ORIGINAL DECODED --json` (8 orbit views at 640x480, framed on "
-          "the original); .sfz files decoded with `splatfield convert X.sfz X.ply`. Times are wall times of the "
-          f"command on a machine shared with other developers ({os.cpu_count()} cores). Command lines: "
-          f"{shlex.quote('python benchmarks/bench_compress.py')} runs them all.")
     report(results)
 
 
