@@ -195,8 +195,10 @@ def validation_files(work: Path) -> dict[str, Path]:
     from validation_scenes import capture_like
 
     import splatfield as sf
+    from splatfield.example import example_scene
 
-    scenes = {"val_capture_sh0": capture_like(60000, 0, seed=21), "val_capture_sh3": capture_like(10000, 3, seed=22)}
+    scenes = {"val_capture_sh0": capture_like(60000, 0, seed=21), "val_capture_sh3": capture_like(10000, 3, seed=22),
+              "val_example_sh0": example_scene(0, seed=5)}
     out = {}
     for name, s in scenes.items():
         out[name] = work / f"{name}.ply"

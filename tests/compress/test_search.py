@@ -36,11 +36,18 @@ def test_lowest_passing_quality(setting, target):
     assert min(p.quality for p in fid.probes if p.passed) == q
 
 
-def test_unreachable_target_returns_the_highest_quality(setting):
+def test_unreachable_target_settles_where_the_fidelity_levels_off(setting):
     s, cams, decode_at = setting
+
+    def levelling(q: float) -> sf.Splats:  # no better than quality 0, however high the quality
+        return decode_at(min(q, 0.0))
+
     fid = Fidelity(cams, render_all(s, cams))
-    q, _ = search_quality(decode_at, fid, 99.0, highest=2.0)
-    assert q == 2.0 and not any(p.passed for p in fid.probes)
+    q, images = search_quality(levelling, fid, 99.0, start=-2.0, highest=4.0)
+    assert not any(p.passed for p in fid.probes)
+    top = max(p.psnr for p in fid.probes)
+    assert mean_psnr(images, fid.reference) >= top - 0.25
+    assert q < 4.0  # not the highest quality: the bytes above the plateau buy nothing
 
 
 def test_lpips_bound_pushes_the_quality_up(setting):

@@ -32,7 +32,7 @@ def compress(
     src: Annotated[Path, typer.Argument(help="Input splat file (any format).")],
     dst: Annotated[Path, typer.Argument(help="Output .sfz file.")],
     preset: Annotated[PresetName, typer.Option(
-        help="Fidelity target: small (38.5 dB), balanced (45.5 dB), high (60 dB); PSNR against the input on "
+        help="Fidelity target: small (38.5 dB), balanced (45.5 dB), high (62 dB); PSNR against the input on "
         "compare's default views, plus an LPIPS bound.")] = PresetName.balanced,
     target_psnr: Annotated[float | None, typer.Option(
         "--target-psnr", help="Smallest file whose decoded scene reaches this PSNR (dB) instead of a preset.")] = None,

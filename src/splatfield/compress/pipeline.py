@@ -30,9 +30,10 @@ class Preset:
 
 
 # small and balanced sit half a dB (and a tenth in LPIPS) inside the bars (38 dB / 0.02, 45 dB / 0.005),
-# so that the same scene measured with other views than compare's defaults still clears them; high is
-# visually lossless (above the 43-60 dB that splat-transform's SOG reached on the validation scenes). The
-# starts are where validation scenes met each target (docs/COMPRESSION.md).
+# so that the same scene measured with other views than compare's defaults still clears them; high sits
+# 1.6 dB above the best fidelity splat-transform's SOG reached on a validation scene (60.4 dB, the example
+# scene; 43-46 dB on the capture-like ones). The starts are where validation scenes met each target
+# (docs/COMPRESSION.md).
 PRESETS = {
     "small": Preset(psnr=38.5, lpips=0.018, start=-3.5),
     "balanced": Preset(psnr=45.5, lpips=0.0045, start=-2.0),

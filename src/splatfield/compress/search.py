@@ -21,6 +21,7 @@ from ..camera import Camera
 from ..compare import PSNR_CAP_DB
 from ..splats import Splats
 
+PLATEAU_DB = 0.25  # an unreachable target settles for the lowest quality this close to the best PSNR seen
 DB_PER_QUALITY = 6.0  # a unit of quality halves every step: about 6 dB where errors are quadratic
 
 
@@ -80,8 +81,9 @@ def search_quality(decode_at: Callable[[float], Splats], fidelity: Fidelity, tar
         start: first quality tried.
 
     Returns:
-        (quality, renders of the scene at that quality). When even ``highest`` misses the target, ``highest``
-        and its renders (the caller reports the fidelity it reached).
+        (quality, renders of the scene at that quality). When no quality meets the target (a scene whose
+        fidelity levels off below it), the lowest probed quality within PLATEAU_DB of the best PSNR measured,
+        and its renders: higher qualities would only add bytes (the caller reports the fidelity reached).
     """
     best: tuple[float, list[Tensor]] | None = None  # the lowest passing quality so far
     lo, hi = lowest, highest  # lo: known (or assumed) to fail, hi: known (or assumed) to pass
@@ -126,4 +128,7 @@ def search_quality(decode_at: Callable[[float], Splats], fidelity: Fidelity, tar
         return best
     if fallback is None:
         fallback = (highest, render_all(decode_at(highest), fidelity.cameras))
-    return fallback
+        fidelity.probes.append(Probe(highest, mean_psnr(fallback[1], fidelity.reference), None, False))
+    top = max(p.psnr for p in fidelity.probes)
+    q = min(p.quality for p in fidelity.probes if p.psnr >= top - PLATEAU_DB)
+    return (q, render_all(decode_at(q), fidelity.cameras)) if q != fallback[0] else fallback
