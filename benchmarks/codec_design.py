@@ -4,6 +4,8 @@
     python benchmarks/codec_design.py sweep        # PSNR / bytes over the quality knob, per scene
     python benchmarks/codec_design.py rd           # bytes at 38 / 45 / 52 dB for a variant (--set, --settings)
     python benchmarks/codec_design.py coders       # bytes per stream: zstd, rANS, the smaller
+    python benchmarks/codec_design.py predict      # bytes per stream: unpredicted and predicted
+    python benchmarks/codec_design.py prune        # bytes at the presets' PSNR per pruning threshold offset
     python benchmarks/codec_design.py finetune     # fidelity before / after fine-tuning
 
 Printed as markdown; docs/COMPRESSION.md quotes these tables with the command beside each.
@@ -194,6 +196,65 @@ def coders(args) -> None:
                   f"{sum(sizes['auto'].values())} |", flush=True)
 
 
+def pruning(args) -> None:
+    """Bytes at the small and balanced presets' PSNR for offsets of the pruning threshold (PRUNE_MARGIN +
+    offset), from a quality sweep per offset: how much a per-scene choice of the offset would save."""
+    from validation_scenes import tile_like
+
+    scenes = validation_set(small=args.small)
+    scenes["tile_like_s7"] = tile_like(12000 if args.small else 20000, seed=7)
+    targets = (38.5, 45.5)
+    offsets = (-1.5, -0.75, 0.0, 0.75, 1.5)
+    default = codec.PRUNE_MARGIN
+    print("| scene | target dB | " + " | ".join(f"offset {o:+g}" for o in offsets) + " | best / default |")
+    print("|---|---|" + "---|" * (len(offsets) + 1))
+    for name, scene in scenes.items():
+        a = codec.analyse(scene)
+        cams = sf.orbit_cameras(scene, 4, 480, 360)
+        ref = _renders(scene, cams)
+        table = {}
+        for o in offsets:
+            codec.PRUNE_MARGIN = default + o
+            points = []
+            for q in args.q:
+                qs = codec.quantize(a, q)
+                points.append((_psnr(_mse(_renders(codec.dequantize(qs), cams), ref)),
+                               sum(len(b) for _, b in codec.to_streams(qs))))
+            table[o] = [_interp_bytes(points, t) / len(scene) for t in targets]
+        codec.PRUNE_MARGIN = default
+        for i, t in enumerate(targets):
+            row = [table[o][i] for o in offsets]
+            best = np.nanmin(row) if np.isfinite(row).any() else float("nan")
+            print(f"| {name} | {t:g} | " + " | ".join(f"{v:.2f}" for v in row) +
+                  f" | {best / table[0.0][i]:.3f} |", flush=True)
+
+
+def prediction(args) -> None:
+    """Bytes of each predicted stream with no prediction and with the codec's choice of predictor (lossless:
+    the fidelity is the same, so at equal PSNR the file shrinks by exactly these bytes)."""
+    from splatfield.compress import predict
+
+    scenes = validation_set(small=args.small)
+    print("| scene | q | stream | direct | chosen | predictor |")
+    print("|---|---|---|---|---|---|")
+    names = {predict.DIRECT: "none", predict.PREVIOUS: "previous", predict.MEDIAN3: "median of 3"}
+    original = predict.MODES
+    for name, scene in scenes.items():
+        a = codec.analyse(scene)
+        for q in args.q:
+            qs = codec.quantize(a, q)
+            predict.MODES = (predict.DIRECT,)
+            direct = dict(codec.to_streams(qs))
+            predict.MODES = original
+            chosen = dict(codec.to_streams(qs))
+            for stream in ("scales", "rotations", "colors", "opacities"):
+                print(f"| {name} | {q:g} | {stream} | {len(direct[stream])} | {len(chosen[stream])} | "
+                      f"{names[chosen[stream][0]]} |", flush=True)
+            total = [sum(len(b) for b in d.values()) for d in (direct, chosen)]
+            print(f"| {name} | {q:g} | **file** | {total[0]} | {total[1]} | {total[1] / total[0] - 1:+.1%} |",
+                  flush=True)
+
+
 def finetuning(args) -> None:
     """PSNR / LPIPS / bytes before and after fine-tuning (compare-style views; training uses others)."""
     from splatfield.compress import finetune
@@ -223,7 +284,7 @@ def finetuning(args) -> None:
 
 def main() -> None:
     p = argparse.ArgumentParser()
-    p.add_argument("experiment", choices=["allocation", "sweep", "rd", "coders", "finetune"])
+    p.add_argument("experiment", choices=["allocation", "sweep", "rd", "coders", "predict", "prune", "finetune"])
     p.add_argument("--steps", type=int, default=300)
     p.add_argument("--set", nargs="*", default=[], help="codec constants, e.g. STEP_POSITION=0.0156")
     p.add_argument("--settings", nargs="*", default=[], help="Settings fields, e.g. levels=1")
@@ -233,7 +294,8 @@ def main() -> None:
     p.add_argument("--width", type=int, default=640)
     p.add_argument("--height", type=int, default=480)
     args = p.parse_args()
-    experiments = {"allocation": allocation, "sweep": sweep, "rd": rd, "coders": coders, "finetune": finetuning}
+    experiments = {"allocation": allocation, "sweep": sweep, "rd": rd, "coders": coders, "predict": prediction,
+                   "prune": pruning, "finetune": finetuning}
     experiments[args.experiment](args)
 
 

@@ -178,6 +178,22 @@ def capture_like(n: int = 30000, sh_degree: int = 3, seed: int = 0, sh_strength:
                              log_scales=log_scales[perm], opacity_logits=opac[perm], sh=sh[perm])
 
 
+def tile_like(n: int = 12000, seed: int = 0, keep: float = 0.3) -> Splats:
+    """A level-of-detail tile: a capture-like scene thinned to ``keep`` of its splats, the rest grown to cover
+    the same surfaces (the two larger axes by keep^-1/2, opacities raised towards 1), with SH degree 3 whose
+    bands 1-3 are all zero (as the LoD tiles people ship store them)."""
+    full = capture_like(int(n / keep), 3, seed=seed)
+    rng = np.random.default_rng(seed + 1000)
+    rows = torch.from_numpy(np.sort(rng.choice(len(full), n, replace=False)))
+    s = full[rows]
+    grow = torch.tensor([-0.5 * math.log(keep)] * 2 + [0.0], dtype=s.log_scales.dtype)
+    alpha = 1 - (1 - s.opacities) ** 2  # two layers' worth of coverage
+    sh = s.sh.clone()
+    sh[:, 1:] = 0
+    return Splats(means=s.means, quats=s.quats, log_scales=s.log_scales + grow,
+                  opacity_logits=torch.logit(alpha.clamp(1e-6, 1 - 1e-6)), sh=sh)
+
+
 def _untied(s: Splats) -> Splats:
     """The scene with its centres moved by ~1e-6 of its size: the example's floor is a perfect grid whose
     splats tie exactly in depth from symmetric views, so that any reordering (Morton order) changes its

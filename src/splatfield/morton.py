@@ -1,21 +1,60 @@
-"""Morton (Z-order) sorting of points, as splat-transform orders splats in compressed PLY and SOG: nearby
-splats end up nearby in the file, so chunked ranges stay tight and deltas stay small."""
+"""3-D Morton (Z-order) codes: the bits of three integer coordinates interleaved, x lowest.
+
+:func:`encode` / :func:`decode` are exact for coordinates of up to 21 bits per axis (the .sfz position stream
+stores differences of these codes and must recover every cell). :func:`morton_order` sorts points the way
+splat-transform orders splats in compressed PLY and SOG (10 bits per axis over the points' box, long runs
+re-sorted): nearby splats end up nearby in the file, so chunked ranges stay tight and deltas stay small.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
+MAX_BITS = 21  # 3 x 21 bits fill a uint64 but for its top bit
 
-def _spread_bits(v: np.ndarray) -> np.ndarray:
-    """Insert two zero bits between each of the low 10 bits of v (for 3-d Morton codes)."""
-    v = v.astype(np.uint32) & np.uint32(0x3FF)
-    for shift, mask in ((16, 0xFF0000FF), (8, 0x0300F00F), (4, 0x030C30C3), (2, 0x09249249)):
-        v = (v ^ (v << np.uint32(shift))) & np.uint32(mask)
-    return v
+_SPREAD = [  # (shift, mask) steps that move bit i of a 21-bit number to bit 3i
+    (32, 0x1F00000000FFFF),
+    (16, 0x1F0000FF0000FF),
+    (8, 0x100F00F00F00F00F),
+    (4, 0x10C30C30C30C30C3),
+    (2, 0x1249249249249249),
+]
+
+
+def _spread(v: np.ndarray) -> np.ndarray:
+    x = v.astype(np.uint64) & np.uint64((1 << MAX_BITS) - 1)
+    for shift, mask in _SPREAD:
+        x = (x | (x << np.uint64(shift))) & np.uint64(mask)
+    return x
+
+
+def _compact(x: np.ndarray) -> np.ndarray:
+    x = x.astype(np.uint64) & np.uint64(_SPREAD[-1][1])
+    masks = [m for _, m in _SPREAD[:-1]][::-1] + [(1 << MAX_BITS) - 1]
+    shifts = [s for s, _ in _SPREAD][::-1]
+    for shift, mask in zip(shifts, masks, strict=True):
+        x = (x | (x >> np.uint64(shift))) & np.uint64(mask)
+    return x
+
+
+def encode(ijk: np.ndarray) -> np.ndarray:
+    """(N, 3) non-negative integers below 2^21 -> (N,) uint64 Morton codes (bit 3b+a is bit b of axis a)."""
+    ijk = np.asarray(ijk)
+    if ijk.ndim != 2 or ijk.shape[1] != 3:
+        raise ValueError(f"Morton encoding needs (N, 3) coordinates, got shape {ijk.shape}")
+    if ijk.size and (ijk.min() < 0 or ijk.max() >= 1 << MAX_BITS):
+        raise ValueError(f"Morton coordinates must lie in [0, 2^{MAX_BITS})")
+    return _spread(ijk[:, 0]) | (_spread(ijk[:, 1]) << np.uint64(1)) | (_spread(ijk[:, 2]) << np.uint64(2))
+
+
+def decode(codes: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`encode`: (N,) uint64 -> (N, 3) int64."""
+    c = np.asarray(codes, dtype=np.uint64)
+    return np.stack([_compact(c >> np.uint64(a)) for a in range(3)], -1).astype(np.int64)
 
 
 def _morton_codes(xyz: np.ndarray) -> np.ndarray | None:
-    """30-bit Morton codes of points quantised to 1024 cells per axis of their box; None if degenerate."""
+    """Morton codes of points quantised to 1024 cells per axis of their box; None if degenerate."""
     if len(xyz) == 0:
         return None
     lo, hi = xyz.min(0), xyz.max(0)
@@ -24,9 +63,7 @@ def _morton_codes(xyz: np.ndarray) -> np.ndarray | None:
         return None
     with np.errstate(divide="ignore"):
         mul = np.where(extent == 0, 0.0, 1024.0 / extent)
-    cells = np.minimum(1023.0, (xyz - lo) * mul).astype(np.uint32)
-    x, y, z = (_spread_bits(cells[:, i]) for i in range(3))
-    return (z << np.uint32(2)) + (y << np.uint32(1)) + x
+    return encode(np.minimum(1023.0, (xyz - lo) * mul).astype(np.int64))
 
 
 def morton_order(xyz: np.ndarray, max_run: int = 256) -> np.ndarray:

@@ -37,7 +37,7 @@ from ..errors import SplatFormatError
 from ..geometry import canonical_rotation
 from ..sh import C0, num_sh_coeffs
 from ..splats import Splats
-from . import positions
+from . import positions, predict
 from .container import SfzReader
 from .entropy import EntropyError, Reader, decode_ints, encode_ints, write_varint
 from .prune import keep_above
@@ -384,18 +384,39 @@ def _ctx(levels: np.ndarray, components: int, n_levels: int) -> np.ndarray:
     return (np.arange(components)[None, :] * n_levels + levels[:, None]).reshape(-1)
 
 
+def _predicted_steps(levels: np.ndarray, params: dict[str, Any]) -> dict[str, np.ndarray]:
+    """(N,) step of each splat per predicted stream: what :mod:`~splatfield.compress.predict` requantises by."""
+    f = step_factor(levels, params["quality"])
+    st = params["step"]
+    return {"scales": st["log_scale"] * f, "rotations": st["rotation"] * f, "colors": st["color"] * f,
+            "opacities": st["log_opacity"] * f}
+
+
+def _encode_predicted(rows: np.ndarray, steps: np.ndarray, levels: np.ndarray, n_levels: int) -> bytes:
+    """A predicted stream of (N, C) rows, each residual's context its component and its splat's level."""
+    c = rows.shape[1]
+    ctx = _ctx(levels, c, n_levels)
+    return predict.encode_rows(rows, steps, lambda res: encode_ints(res, ctx, c * n_levels))
+
+
+def _decode_predicted(data: bytes, steps: np.ndarray, levels: np.ndarray, n_levels: int, c: int) -> np.ndarray:
+    ctx = _ctx(levels, c, n_levels)
+    return predict.decode_rows(data, steps, c, lambda block: decode_ints(block, c * len(levels), ctx, c * n_levels))
+
+
 def to_streams(q: Quantized) -> list[tuple[str, bytes]]:
     """The named streams of ``q`` in decoding order (see docs/FORMAT-SFZ.md)."""
     lv = q.params["levels"]
     scale_sym = np.stack([q.scales[:, 0], q.scales[:, 0] - q.scales[:, 1], q.scales[:, 1] - q.scales[:, 2]], 1)
     p = position_levels(q.scales, q.levels, q.params)
+    steps = _predicted_steps(q.levels, q.params)
     out = [
         ("levels", encode_ints(q.levels)),
-        ("scales", encode_ints(scale_sym, _ctx(q.levels, 3, lv), 3 * lv)),
-        ("rotations", encode_ints(q.rotations, _ctx(q.levels, 3, lv), 3 * lv)),
+        ("scales", _encode_predicted(scale_sym, steps["scales"], q.levels, lv)),
+        ("rotations", _encode_predicted(q.rotations, steps["rotations"], q.levels, lv)),
         ("positions", positions.encode(q.cells, p, q.cell_bits)),
-        ("colors", encode_ints(ycocg_forward(q.colors), _ctx(q.levels, 3, lv), 3 * lv)),
-        ("opacities", encode_ints(q.opacities, q.levels, lv)),
+        ("colors", _encode_predicted(ycocg_forward(q.colors), steps["colors"], q.levels, lv)),
+        ("opacities", _encode_predicted(q.opacities[:, None], steps["opacities"], q.levels, lv)),
     ]
     if q.sh_degree > 0:
         out.append(("sh_degrees", encode_ints(q.sh_degrees)))
@@ -484,18 +505,18 @@ def from_streams(reader: SfzReader) -> Quantized:
     if n and (levels.min() < 0 or levels.max() >= lv):
         raise SplatFormatError(f"{reader.path}: stream 'levels' holds levels outside 0..{lv - 1}")
 
-    def scales_of(d: bytes) -> np.ndarray:
-        sym = decode_ints(d, 3 * n, _ctx(levels, 3, lv), 3 * lv).reshape(n, 3)
-        return np.stack([sym[:, 0], sym[:, 0] - sym[:, 1], sym[:, 0] - sym[:, 1] - sym[:, 2]], 1)
+    steps = _predicted_steps(levels, params)
 
-    scales = _decode(reader, "scales", scales_of)
-    rotations = _decode(reader, "rotations", lambda d: decode_ints(d, 3 * n, _ctx(levels, 3, lv), 3 * lv)
-                        .reshape(n, 3))
+    def predicted(name: str, c: int) -> np.ndarray:
+        return _decode(reader, name, lambda d: _decode_predicted(d, steps[name], levels, lv, c))
+
+    sym = predicted("scales", 3)
+    scales = np.stack([sym[:, 0], sym[:, 0] - sym[:, 1], sym[:, 0] - sym[:, 1] - sym[:, 2]], 1)
+    rotations = predicted("rotations", 3)
     p = position_levels(scales, levels, params)
     cells, cell_bits = _decode(reader, "positions", lambda d: positions.decode(d, p))
-    colors = _decode(reader, "colors", lambda d: ycocg_inverse(
-        decode_ints(d, 3 * n, _ctx(levels, 3, lv), 3 * lv).reshape(n, 3)))
-    opacities = _decode(reader, "opacities", lambda d: decode_ints(d, n, levels, lv))
+    colors = ycocg_inverse(predicted("colors", 3))
+    opacities = predicted("opacities", 1)[:, 0]
     sh_degrees = np.zeros(n, dtype=np.int64)
     sh = np.zeros((n, num_sh_coeffs(degree) - 1, 3), dtype=np.int64)
     if degree > 0:

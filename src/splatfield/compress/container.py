@@ -20,7 +20,7 @@ from .._atomic import atomic_write
 from ..errors import SplatFormatError
 
 MAGIC = b"SFZ\x00"
-VERSION = 1
+VERSION = 2  # 2: scales, rotations, colors and opacities are predicted streams
 # magic, version, flags, splat count, SH degree, codec id, stream count, settings length
 _HEADER = struct.Struct("<4sHHQBBHI")
 _CRC = struct.Struct("<I")

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import morton
+from .. import morton
 from .entropy import (
     EntropyError,
     Reader,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from splatfield.compress import morton
+from splatfield import morton
 
 
 def test_known_codes():
