@@ -22,6 +22,7 @@ from rich.markup import escape
 
 from ..errors import SplatfieldError
 from . import compress as _compress  # noqa: F401  (each command module registers its commands on `app`)
+from . import edit as _edit  # noqa: F401
 from . import latent as _latent  # noqa: F401
 from . import scene as _scene  # noqa: F401
 from . import vae as _vae  # noqa: F401

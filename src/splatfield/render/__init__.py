@@ -9,9 +9,10 @@ from ._api import BACKENDS, RenderOutput, render
 from .contributions import contributions
 from .projection import Projected, project_gaussians
 from .rasterize import RasterOutput, rasterize_gaussians
+from .visibility import centre_transmittance, footprint_hits
 
 __all__ = [
-    "BACKENDS", "Projected", "RasterOutput", "RenderOutput", "contributions", "project_gaussians",
-    "rasterize_gaussians", "render",
+    "BACKENDS", "Projected", "RasterOutput", "RenderOutput", "centre_transmittance", "contributions",
+    "footprint_hits", "project_gaussians", "rasterize_gaussians", "render",
 ]
 
