@@ -112,8 +112,13 @@ def _surfaces(n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]
     return pts, nor
 
 
-def capture_like(n: int = 30000, sh_degree: int = 3, seed: int = 0, sh_strength: float = 1.0) -> Splats:
-    """A synthetic scene with the statistics of a trained capture (see the module docstring)."""
+def capture_like(n: int = 30000, sh_degree: int = 3, seed: int = 0, sh_strength: float = 1.0,
+                 with_parts: bool = False) -> Splats:
+    """A synthetic scene with the statistics of a trained capture (see the module docstring).
+
+    ``with_parts`` adds an int64 extras column ``part``: 0 surface, 1 far background, 2 floater (the ground
+    truth of floater removal); the splats themselves are the same either way.
+    """
     rng = np.random.default_rng(seed)
     scale = float(np.exp(rng.uniform(math.log(0.3), math.log(30))))  # absolute size: arbitrary
     n_bg = max(n // 200, 8)
@@ -174,8 +179,12 @@ def capture_like(n: int = 30000, sh_degree: int = 3, seed: int = 0, sh_strength:
         sh[:, b * b:(b + 1) ** 2] = c * norm[:, None, None]
     perm = rng.permutation(n)  # trained files come in no particular order
     q = quats * rng.uniform(0.5, 2.0, (n, 1))  # and with unnormalised quaternions
-    return Splats.from_numpy(means=means[perm], quats=q[perm] * np.where(rng.random((n, 1)) < 0.5, -1, 1),
-                             log_scales=log_scales[perm], opacity_logits=opac[perm], sh=sh[perm])
+    out = Splats.from_numpy(means=means[perm], quats=q[perm] * np.where(rng.random((n, 1)) < 0.5, -1, 1),
+                            log_scales=log_scales[perm], opacity_logits=opac[perm], sh=sh[perm])
+    if with_parts:
+        parts = np.concatenate([np.zeros(n_surf), np.ones(n_bg), np.full(n_float, 2)]).astype(np.int64)
+        out = out.with_extras(part=torch.from_numpy(parts[perm]))
+    return out
 
 
 def tile_like(n: int = 12000, seed: int = 0, keep: float = 0.3) -> Splats:

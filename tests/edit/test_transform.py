@@ -58,3 +58,58 @@ def test_extras_stay_with_their_splats():
     s = _scene().with_extras(label=torch.arange(40, dtype=torch.int32))
     for moved in (translate(s, (1.0, 0.0, 0.0)), scale(s, 2.0)):
         assert moved.extras.keys() == {"label"} and moved.extras["label"] is s.extras["label"]
+
+
+def test_rotate_turns_means_quats_and_sh_together():
+    from _edit_scenes import camera, moved_camera
+    from scipy.spatial.transform import Rotation
+
+    from splatfield.edit import rotate
+
+    s = _scene()
+    r = Rotation.from_euler("xyz", [20, -35, 70], degrees=True).as_matrix()
+    out = rotate(s, r)
+    torch.testing.assert_close(out.means, s.means @ torch.tensor(r, dtype=torch.float32).T, atol=1e-6, rtol=0)
+    torch.testing.assert_close(out.rotations, torch.tensor(r, dtype=torch.float32) @ s.rotations, atol=1e-5, rtol=0)
+    torch.testing.assert_close(out.quats.norm(dim=1), s.quats.norm(dim=1))  # the stored length is kept
+    cam = camera()
+    assert float(psnr(sf.render(out, moved_camera(cam, r)).rgb, sf.render(s, cam).rgb)) > 60
+
+
+def test_a_quaternion_and_its_matrix_rotate_alike():
+    from splatfield.edit import rotate
+    from splatfield.geometry import quat_to_rotmat
+
+    s = _scene()
+    q = torch.tensor([0.3, -0.5, 0.2, 0.8], dtype=torch.float64)
+    a, b = rotate(s, q), rotate(s, quat_to_rotmat(q))
+    torch.testing.assert_close(a.means, b.means)
+    torch.testing.assert_close(a.rotations, b.rotations, atol=1e-6, rtol=0)
+    torch.testing.assert_close(a.sh, b.sh)
+    for bad in ([0.0, 0.0, 0.0, 0.0], [[1.0, 0.0], [0.0, 1.0]], torch.eye(3) * 2):
+        with pytest.raises(ValueError):
+            rotate(s, bad)
+
+
+def test_similarity_about_a_pivot_of_a_selection_moves_only_the_selection():
+    from _edit_scenes import camera, moved_camera
+    from scipy.spatial.transform import Rotation
+
+    from splatfield.edit import similarity_transform
+
+    s = _scene().with_extras(label=torch.arange(40) % 2)
+    r = Rotation.from_euler("z", 90, degrees=True).as_matrix()
+    pivot, t = torch.tensor([0.2, 0.0, 0.1]), torch.tensor([0.0, 1.0, 0.0])
+    mask = s.extras["label"] == 1
+    out = similarity_transform(s, rotation=r, scale=2.0, translation=t, pivot=pivot, mask=mask)
+    want = 2.0 * (s.means[mask] - pivot) @ torch.tensor(r, dtype=torch.float32).T + pivot + t
+    torch.testing.assert_close(out.means[mask], want, atol=1e-6, rtol=0)
+    for f in ("means", "quats", "log_scales", "sh"):
+        assert torch.equal(getattr(out, f)[~mask], getattr(s, f)[~mask])
+    assert torch.equal(out.extras["label"], s.extras["label"])
+    # the whole scene under a similarity looks the same from the camera that moved with it
+    whole = similarity_transform(s, rotation=r, scale=2.0, translation=t)
+    cam = camera()
+    assert float(psnr(sf.render(whole, moved_camera(cam, r, 2.0, t.numpy())).rgb, sf.render(s, cam).rgb)) > 60
+    with pytest.raises(ValueError, match="mask"):
+        similarity_transform(s, scale=2.0, mask=torch.ones(3, dtype=torch.bool))

@@ -5,11 +5,15 @@ Convention:
         * faint: opacity < ``min_opacity`` (default 1/255: the renderer never blends such a splat, its alpha
           is below the 1/255 threshold everywhere, so removing it changes no pixel);
         * huge: largest standard deviation > ``max_size`` times the scene's robust extent (the diagonal of the
-          2-98% quantile box of the centres, :func:`splatfield.orbit.robust_bounds`);
+          2-98% quantile box of the centres, :func:`splatfield.orbit.robust_bounds`) for a splat centred in
+          that box: a blob covering a tenth of the content (graphdeco's training prunes splats over 0.1 of
+          the camera extent likewise); large splats of a far background lie outside the box and stay;
         * isolated: its ``k``-th nearest centre is farther than ``isolation`` times the scene's median k-th
           neighbour distance *and* farther than ``reach`` times its own 3-sigma radius. The first part finds
-          splats in sparse space; the second spares sparse splats that are large enough to touch their
+          splats in sparse space; the second spares sparse splats that are large enough to reach their
           neighbours (a far background of big splats), so only small specks floating in air go.
+    - The defaults were chosen on generated validation scenes with known floaters (``benchmarks/bench_edit.py
+      --floaters``, docs/EDIT.md), never on the shared evaluation scenes.
     - Scale-free: every threshold is relative to the scene, so a scene and its scaled copy lose the same
       splats. Neighbours come from a k-d tree (scipy's cKDTree) over the centres; memory is O(N k).
 """
@@ -39,7 +43,7 @@ class FloaterReport:
 
 
 def floater_tests(splats: Splats, min_opacity: float = 1.0 / 255.0, max_size: float = 0.1, k: int = 8,
-                  isolation: float = 6.0, reach: float = 2.0) -> dict[str, Tensor]:
+                  isolation: float = 6.0, reach: float = 4.0) -> dict[str, Tensor]:
     """The three tests of the module's convention: name -> (N,) bool, true for a floater by that test."""
     if not 0 <= min_opacity <= 1:
         raise ValueError(f"min_opacity must be in [0, 1], got {min_opacity!r}")
@@ -57,7 +61,8 @@ def floater_tests(splats: Splats, min_opacity: float = 1.0 / 255.0, max_size: fl
     lo, hi = robust_bounds(means)
     extent = float(np.linalg.norm(hi - lo))
     size = splats.log_scales.detach().max(dim=1).values.exp().cpu().to(torch.float64).numpy()
-    huge = size > max_size * extent
+    inside = ((means >= lo) & (means <= hi)).all(axis=1)
+    huge = (size > max_size * extent) & inside
     isolated = np.zeros(n, dtype=bool)
     if n > k:
         dist, _ = cKDTree(means).query(means, k=k + 1, workers=torch.get_num_threads())
