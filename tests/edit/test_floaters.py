@@ -18,7 +18,7 @@ def _scene() -> tuple[sf.Splats, dict[str, list[int]]]:
     grid = torch.stack(torch.meshgrid(u, u, indexing="ij"), -1).reshape(-1, 2)
     sheet = torch.cat([grid, torch.zeros(400, 1)], 1)
     extra = torch.tensor([
-        [0.0, 0.0, 0.6],     # 400: a speck in empty space: isolated
+        [0.0, 0.0, 1.0],     # 400: a speck in empty space: isolated
         [0.1, 0.1, 0.0],     # 401: a huge blob in the content: huge
         [3.0, 0.0, 3.0],     # 402-405: a sparse ring of big background splats far away: kept
         [-3.0, 0.0, 3.0], [0.0, 3.0, 3.0], [0.0, -3.0, 3.0],
@@ -26,7 +26,7 @@ def _scene() -> tuple[sf.Splats, dict[str, list[int]]]:
     ])
     means = torch.cat([sheet, extra]) + torch.randn(407, 3, generator=g) * 1e-3
     log_scales = torch.full((407, 3), math.log(0.02))
-    log_scales[401] = math.log(0.3)
+    log_scales[401] = math.log(0.5)
     log_scales[402:406] = math.log(1.2)
     logits = torch.full((407,), 2.0)
     logits[406] = -7.0  # opacity < 1/255
