@@ -198,7 +198,8 @@ def floater_rows(folder: Path) -> list[str]:
                             for p, label in ((2, "small"), (3, "blobs")) if (part == p).any())
         others = int((removed & ~floater).sum())
         invisible = int((tests["faint"] & ~floater).sum())
-        rows.append(f"| {name} | {len(scene):,} | ours (defaults) | {by_kind} | {others:,} of {int((~floater).sum()):,} "
+        genuine = int((~floater).sum())
+        rows.append(f"| {name} | {len(scene):,} | ours (defaults) | {by_kind} | {others:,} of {genuine:,} "
                     f"({invisible:,} invisible: opacity < 1/255) | {before:.2f} -> {_psnr(out, clean, cams):.2f} | "
                     f"{seconds:.2f} |")
         theirs, why = _splat_transform_floaters(scene.without_extras(), folder)
