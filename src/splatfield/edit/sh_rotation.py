@@ -94,14 +94,23 @@ def wigner_d_matrices(rotation: Tensor | np.ndarray, degree: int = MAX_SH_DEGREE
 def rotate_sh(sh: Tensor, rotation: Tensor | np.ndarray) -> Tensor:
     """SH coefficients (N, K, 3) of splats rotated by ``rotation`` (3, 3); DC unchanged, same dtype.
 
-    The arithmetic is float64; the result is cast back to ``sh``'s dtype.
+    The arithmetic is float64 (one matrix product with the block-diagonal matrix of every band); the result is
+    cast back to ``sh``'s dtype. Where every ``D_l`` is diagonal (the identity, half turns about an axis) the
+    coefficients only change sign, exactly, in their own dtype.
     """
     degree = sh_degree_from_coeffs(sh.shape[1])
     if degree == 0:
         return sh
-    out = sh.clone()
+    k = sh.shape[1]
+    blocks = np.zeros((k - 1, k - 1))
     for band, d in enumerate(wigner_d_matrices(rotation, degree), start=1):
-        lo, hi = band * band, (band + 1) ** 2
-        block = torch.as_tensor(d, dtype=torch.float64, device=sh.device)
-        out[:, lo:hi] = torch.einsum("ij,njc->nic", block, sh[:, lo:hi].to(torch.float64)).to(sh.dtype)
+        lo, hi = band * band - 1, (band + 1) ** 2 - 1
+        blocks[lo:hi, lo:hi] = d
+    out = sh.clone()
+    if np.array_equal(blocks, np.diag(np.diag(blocks))):
+        out[:, 1:] *= torch.as_tensor(np.diag(blocks).copy(), dtype=sh.dtype, device=sh.device)[None, :, None]
+        return out
+    rest = sh[:, 1:].to(torch.float64).transpose(1, 2).reshape(-1, k - 1)
+    turned = rest @ torch.as_tensor(blocks.T, device=sh.device)
+    out[:, 1:] = turned.reshape(len(sh), 3, k - 1).transpose(1, 2).to(sh.dtype)
     return out
