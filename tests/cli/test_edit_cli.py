@@ -71,3 +71,12 @@ def test_bad_actions_are_one_line_usage_errors_and_write_nothing(files, tmp_path
 def test_a_single_file_is_a_usage_error(files, capsys):
     assert main(["edit", str(files[0])]) == 2
     assert "at least one input and one output" in capsys.readouterr().err
+
+
+def test_help_lists_every_action_from_the_registry(capsys):
+    from splatfield.edit import ACTIONS
+
+    assert main(["edit", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    for name, spec in ACTIONS.items():
+        assert f"--{name}" in text and " ".join(spec.help.split()[:3]) in text, name

@@ -67,3 +67,13 @@ def test_the_registry_names_every_action_once_with_help():
     assert len(ACTIONS) == len(set(ACTIONS)) and all(spec.help for spec in ACTIONS.values())
     assert {"translate", "rotate", "scale", "crop-box", "crop-sphere", "delete-box", "keep", "delete",
             "filter-nan", "sh-degree", "remove-floaters", "morton"} <= set(ACTIONS)
+
+
+def test_every_action_accepts_an_empty_scene():
+    empty = small_scene(10, sh_degree=3)[:0]
+    values = {"translate": "1,2,3", "rotate": "10,20,30", "scale": "2", "crop-box": "-1,-1,-1,1,1,1",
+              "crop-sphere": "0,0,0,1", "delete-box": "-1,-1,-1,1,1,1", "keep": "opacity > 0.1",
+              "delete": "scale_max > 1", "sh-degree": "1"}
+    actions = [(name, values.get(name)) for name in ACTIONS]
+    out = apply_actions(empty, actions)
+    assert len(out) == 0 and out.sh_degree == 1

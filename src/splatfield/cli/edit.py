@@ -14,7 +14,7 @@ from typing import Annotated, Any
 
 import typer
 
-from ..edit.actions import ACTIONS, check_actions
+from ..edit.actions import ACTIONS, ActionResult, check_actions
 from ._app import SpzFrame, SpzFrameOption, _check_destination, _load, _progress, _save, app, console
 
 
@@ -105,7 +105,7 @@ def edit(
     with _progress() as progress:
         task = progress.add_task("editing", total=len(actions))
 
-        def report(result) -> None:
+        def report(result: ActionResult) -> None:
             value = "" if result.value is None else f" {result.value}"
             note = f" ({result.note})" if result.note else ""
             console.print(f"--{result.name}{value}: {result.before:,} -> {result.after:,} splats{note}")
