@@ -6,6 +6,7 @@
     python benchmarks/codec_design.py coders       # bytes per stream: zstd, rANS, the smaller
     python benchmarks/codec_design.py predict      # bytes per stream: unpredicted and predicted
     python benchmarks/codec_design.py prune        # bytes at the presets' PSNR per pruning threshold offset
+    python benchmarks/codec_design.py search       # the presets' sizes with the old and the new target search
     python benchmarks/codec_design.py finetune     # fidelity before / after fine-tuning
 
 Printed as markdown; docs/COMPRESSION.md quotes these tables with the command beside each.
@@ -229,6 +230,36 @@ def pruning(args) -> None:
                   f" | {best / table[0.0][i]:.3f} |", flush=True)
 
 
+def search(args) -> None:
+    """The presets' file sizes with the target search as it was (one pruning threshold, bisection to 0.1 in
+    quality) and as it is (pruning offsets searched, bisection to 0.05), through ``compress`` itself."""
+    import functools
+
+    from validation_scenes import tile_like
+
+    from splatfield.compress import pipeline
+
+    scenes = validation_set(small=args.small)
+    scenes["tile_like_s7"] = tile_like(12000 if args.small else 20000, seed=7)
+    search_quality, steps = pipeline.search_quality, pipeline.MAX_PRUNE_STEPS
+    print("| scene | preset | before: bytes | PSNR | probes | s | after: bytes | PSNR | offset | probes | s | ratio |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for name, scene in scenes.items():
+        for preset in ("small", "balanced"):
+            rows = []
+            for old in (True, False):
+                pipeline.search_quality = functools.partial(search_quality, tolerance=0.1) if old else search_quality
+                pipeline.MAX_PRUNE_STEPS = 0 if old else steps
+                t = time.perf_counter()
+                r = pipeline.compress(scene, preset)
+                rows.append((len(r.data), r.psnr, r.record["prune_offset"], len(r.probes),
+                             time.perf_counter() - t))
+            (b0, p0, _, n0, t0), (b1, p1, o1, n1, t1) = rows
+            print(f"| {name} | {preset} | {b0} | {p0:.2f} | {n0} | {t0:.0f} | {b1} | {p1:.2f} | {o1:+g} | {n1} | "
+                  f"{t1:.0f} | {b1 / b0:.3f} |", flush=True)
+    pipeline.search_quality, pipeline.MAX_PRUNE_STEPS = search_quality, steps
+
+
 def prediction(args) -> None:
     """Bytes of each predicted stream with no prediction and with the codec's choice of predictor (lossless:
     the fidelity is the same, so at equal PSNR the file shrinks by exactly these bytes)."""
@@ -284,7 +315,8 @@ def finetuning(args) -> None:
 
 def main() -> None:
     p = argparse.ArgumentParser()
-    p.add_argument("experiment", choices=["allocation", "sweep", "rd", "coders", "predict", "prune", "finetune"])
+    p.add_argument("experiment", choices=["allocation", "sweep", "rd", "coders", "predict", "prune", "search",
+                                           "finetune"])
     p.add_argument("--steps", type=int, default=300)
     p.add_argument("--set", nargs="*", default=[], help="codec constants, e.g. STEP_POSITION=0.0156")
     p.add_argument("--settings", nargs="*", default=[], help="Settings fields, e.g. levels=1")
@@ -295,7 +327,8 @@ def main() -> None:
     p.add_argument("--height", type=int, default=480)
     args = p.parse_args()
     experiments = {"allocation": allocation, "sweep": sweep, "rd": rd, "coders": coders, "predict": prediction,
-                   "prune": pruning, "finetune": finetuning}
+                   "prune": pruning, "search": search,
+                   "finetune": finetuning}
     experiments[args.experiment](args)
 
 

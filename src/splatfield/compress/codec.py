@@ -249,8 +249,12 @@ def base_steps() -> dict[str, float]:
 
 
 # ---------------------------------------------------------------------------------------------- quantize
-def quantize(analysis: Analysis, quality: float) -> Quantized:
-    """The scene at ``quality`` (each +1 halves every step: about +6 dB), as integers in storage order."""
+def quantize(analysis: Analysis, quality: float, prune_offset: float = 0.0) -> Quantized:
+    """The scene at ``quality`` (each +1 halves every step: about +6 dB), as integers in storage order.
+
+    ``prune_offset`` moves the pruning threshold (PRUNE_MARGIN + prune_offset + PRUNE_SLOPE q; negative prunes
+    more): which trade of pruning against finer steps is smallest at a fidelity depends on the scene, so the
+    target search tries several (:mod:`~splatfield.compress.pipeline`)."""
     st = analysis.settings
     s = analysis.splats
     n = len(s)
@@ -258,7 +262,8 @@ def quantize(analysis: Analysis, quality: float) -> Quantized:
     lam = importance(error_weights(analysis)) if scored else np.zeros(n)
     keep = np.ones(n, dtype=bool)
     if st.prune and scored:  # keep lambda <= threshold, i.e. -lambda >= -threshold
-        keep = keep_above(-importance(prune_scores(analysis)), -(PRUNE_MARGIN + PRUNE_SLOPE * quality))
+        keep = keep_above(-importance(prune_scores(analysis)),
+                          -(PRUNE_MARGIN + prune_offset + PRUNE_SLOPE * quality))
     s = s[torch.from_numpy(keep)]
     lam = lam[keep]
     levels = np.clip(np.floor(lam), 0, st.levels - 1).astype(np.int64)
@@ -318,7 +323,8 @@ def quantize(analysis: Analysis, quality: float) -> Quantized:
     cells = positions.grid_coords(means, origin, s0, p)
     cell_bits = positions.choose_cell_bits(cells, p)
     order = positions.morton_order(cells, p, cell_bits)
-    info = {"input_count": analysis.original_count, "visible_count": n, "kept_count": int(len(order))}
+    info = {"input_count": analysis.original_count, "visible_count": n, "kept_count": int(len(order)),
+            "prune_offset": float(prune_offset)}
     rows = torch.from_numpy(order)
     continuous = Splats(means=s.means[rows], quats=s.quats[rows], log_scales=s.log_scales[rows],
                         opacity_logits=s.opacity_logits[rows], sh=sh[rows, :num_sh_coeffs(degree)])

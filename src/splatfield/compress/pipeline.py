@@ -13,6 +13,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from torch import Tensor
+
 from ..camera import Camera
 from ..splats import Splats
 from . import codec, container
@@ -40,6 +42,9 @@ PRESETS = {
     "high": Preset(psnr=62.0, lpips=0.001, start=0.0),
 }
 DEFAULT_PRESET = "balanced"
+PRUNE_OFFSET_STEP = 0.75  # the pruning offsets the search tries (codec.quantize), in 0.5 log2 units
+MAX_PRUNE_STEPS = 3
+SCREEN_TOLERANCE = 0.2  # each pruning offset's quality is bracketed to this while screening
 FINETUNE_HEADROOM = 0.15  # fine-tuning first tries this much lower quality than the search found
 
 
@@ -107,9 +112,10 @@ def compress(
     fid = Fidelity([], [])
     images = None
     cache: dict[float, codec.Quantized] = {}
+    prune_offset = 0.0
 
     def decode_at(q: float) -> Splats:
-        cache[q] = codec.quantize(analysis, q)
+        cache[q] = codec.quantize(analysis, q, prune_offset)
         return codec.dequantize(cache[q])
 
     if target is not None or measure:
@@ -121,7 +127,7 @@ def compress(
     if target is not None:
         stage("searching the quality")
         start = chosen.start if target_psnr is None else _start_for(target)
-        quality, images = search_quality(decode_at, fid, target, lpips_bound, start=start)
+        prune_offset, quality, images, cache = _search(analysis, fid, target, lpips_bound, start, stage)
         seconds["search"] = time.perf_counter() - t
     else:
         assert quality is not None
@@ -144,6 +150,67 @@ def compress(
         measure_fidelity(result, fid, images)
         seconds["fidelity"] = time.perf_counter() - t
     return result
+
+
+def _search(analysis: codec.Analysis, fid: Fidelity, target: float, lpips_bound: float | None, start: float,
+            stage: Callable[[str], None]) -> tuple[float, float, list[Tensor], dict[float, codec.Quantized]]:
+    """The smallest encoding that meets the target, over qualities and pruning offsets.
+
+    Screening first: on every other view of ``fid``, PSNR only, each pruning offset's quality is bracketed to
+    SCREEN_TOLERANCE (:func:`search_quality`) and the file size there compared; offsets are tried from 0 in
+    steps of PRUNE_OFFSET_STEP, downwards (more pruning) while that shrinks the file, else upwards, at most
+    MAX_PRUNE_STEPS steps. Then the quality is searched at the best offset on all views with both bounds, from
+    the screened quality. On the validation scenes the best offset lay anywhere in [-1.5, +1.5] and saved up
+    to half the bytes of a fixed threshold (``python benchmarks/codec_design.py prune``).
+
+    Returns:
+        (offset, quality, the renders at them, the quantised scenes of that offset's search by quality).
+    """
+    def decoder(offset: float, cache: dict[float, codec.Quantized]) -> Callable[[float], Splats]:
+        def decode_at(q: float) -> Splats:
+            cache[q] = codec.quantize(analysis, q, offset)
+            return codec.dequantize(cache[q])
+        return decode_at
+
+    offset, first = 0.0, start
+    if analysis.significance is not None and analysis.settings.prune and len(fid.cameras) > 1:
+        screen = Fidelity(fid.cameras[::2], fid.reference[::2])
+        screened: dict[float, tuple[int, float]] = {}  # offset -> (bytes at its screened quality, the quality)
+
+        def at(o: float, begin: float) -> int | None:
+            stage(f"screening pruning offset {o:+g}")
+            cache: dict[float, codec.Quantized] = {}
+            before = len(screen.probes)
+            quality, _ = search_quality(decoder(o, cache), screen, target, start=begin, tolerance=SCREEN_TOLERANCE)
+            probes = screen.probes[before:]
+            for p in probes:
+                p.prune_offset, p.screening = o, True
+            if not any(p.passed and p.quality == quality for p in probes):
+                return None
+            screened[o] = (sum(len(b) for _, b in codec.to_streams(cache[quality])), quality)
+            return screened[o][0]
+
+        base = at(0.0, start)
+        if base is not None:
+            for direction in (-1.0, 1.0):
+                best, o = base, 0.0
+                for _ in range(MAX_PRUNE_STEPS):
+                    size = at(o + direction * PRUNE_OFFSET_STEP, screened[o][1])
+                    if size is None or size >= best:
+                        break
+                    best, o = size, o + direction * PRUNE_OFFSET_STEP
+                if o != 0.0:  # it improved in this direction: the other one is not tried
+                    break
+            offset = min(screened, key=lambda k: screened[k][0])
+            first = screened[offset][1]
+        fid.probes.extend(screen.probes)
+    stage(f"searching the quality (pruning offset {offset:+g})")
+    cache: dict[float, codec.Quantized] = {}
+    before = len(fid.probes)
+    quality, images = search_quality(decoder(offset, cache), fid, target, lpips_bound, start=first)
+    for p in fid.probes[before:]:
+        p.prune_offset = offset
+    return offset, quality, images, cache
 
 
 def _finetuned(q, quality, steps, analysis, splats, cameras, fid, target, lpips_bound, images, decode_at, cache,

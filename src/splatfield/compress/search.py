@@ -4,8 +4,8 @@ Every probe quantises the scene at a quality, decodes it (the encoder's exact pr
 and measures it the way ``splatfield compare`` does: the mean over the same views of the per-view PSNR of
 the decoded scene's renders against the original's (clamped to [0, 1], capped at 100 dB), and, where a
 bound is set, the mean LPIPS. PSNR rises by about 6 dB per unit of quality; the search brackets the target by
-secant steps from a first guess, then bisects the bracket down to ``tolerance`` quality units (about 0.5 dB,
-a 2-3% change in size) and returns the lowest quality that passed.
+secant steps from a first guess, then bisects the bracket down to ``tolerance`` quality units (0.05: about 0.3 dB,
+a 1-2% change in size) and returns the lowest quality that passed.
 """
 
 from __future__ import annotations
@@ -28,13 +28,16 @@ DB_PER_QUALITY = 6.0  # a unit of quality halves every step: about 6 dB where er
 @dataclass
 class Probe:
     """One measured quality: ``psnr`` (mean over views), ``lpips`` (None when not measured), whether it met
-    the target and whether the scene measured was fine-tuned."""
+    the target, whether the scene measured was fine-tuned, the pruning offset it was quantised with, and
+    whether it was a screening probe (half the views, PSNR only: the pruning offset's choice)."""
 
     quality: float
     psnr: float
     lpips: float | None
     passed: bool
     finetuned: bool = False
+    prune_offset: float = 0.0
+    screening: bool = False
 
 
 @dataclass
@@ -69,8 +72,9 @@ def mean_lpips(images: Sequence[Tensor], reference: Sequence[Tensor]) -> float:
 
 
 def search_quality(decode_at: Callable[[float], Splats], fidelity: Fidelity, target_psnr: float,
-                   max_lpips: float | None = None, start: float = 0.0, tolerance: float = 0.1,
+                   max_lpips: float | None = None, start: float = 0.0, tolerance: float = 0.05,
                    lowest: float = -8.0, highest: float = 8.0, max_probes: int = 12,
+                   known: tuple[float, float, list[Tensor]] | None = None,
                    on_probe: Callable[[Probe], None] | None = None) -> tuple[float, list[Tensor]]:
     """The lowest quality in [lowest, highest] whose decoded scene meets the target, and its renders.
 
@@ -79,6 +83,8 @@ def search_quality(decode_at: Callable[[float], Splats], fidelity: Fidelity, tar
         fidelity: the views and the original's renders; every probe is appended to ``fidelity.probes``.
         target_psnr: mean PSNR (dB) to reach. max_lpips: and mean LPIPS to stay under, if given.
         start: first quality tried.
+        known: (a failing quality, a passing one above it, the passing one's renders) already measured: the
+            search bisects between them (``start`` is not used).
 
     Returns:
         (quality, renders of the scene at that quality). When no quality meets the target (a scene whose
@@ -89,6 +95,13 @@ def search_quality(decode_at: Callable[[float], Splats], fidelity: Fidelity, tar
     lo, hi = lowest, highest  # lo: known (or assumed) to fail, hi: known (or assumed) to pass
     lo_known = hi_known = False
     q = min(max(start, lowest), highest)
+    if known is not None:
+        lo, hi, images = known
+        lo_known = hi_known = True
+        best = (hi, images)
+        q = (lo + hi) / 2
+        if hi - lo <= tolerance:
+            return best
     fallback: tuple[float, list[Tensor]] | None = None
     for _ in range(max_probes):
         images = render_all(decode_at(q), fidelity.cameras)

@@ -1,0 +1,53 @@
+"""The preset search over qualities and pruning offsets (pipeline._search) finds the smaller file."""
+
+from __future__ import annotations
+
+import torch
+from _scenes import TINY_SETTINGS, surface_scene
+
+import splatfield as sf
+from splatfield import Splats
+from splatfield.compress import codec, pipeline
+from splatfield.compress.search import Fidelity, mean_psnr, render_all, search_quality
+
+
+def _with_faint_dust(s: Splats, n: int) -> Splats:
+    """``s`` plus ``n`` tiny, nearly transparent splats on the same sheet: they cost bytes and barely show,
+    so pruning more of them than the default threshold does is the smaller file at equal fidelity."""
+    g = torch.Generator().manual_seed(5)
+    rows = torch.randint(0, len(s), (n,), generator=g)
+    dust = s[rows]
+    dust = dust.replace(means=dust.means + 0.01 * torch.randn(n, 3, generator=g),
+                        log_scales=dust.log_scales - 1.0, opacity_logits=torch.full((n,), -4.0))
+    return Splats(means=torch.cat([s.means, dust.means]), quats=torch.cat([s.quats, dust.quats]),
+                  log_scales=torch.cat([s.log_scales, dust.log_scales]),
+                  opacity_logits=torch.cat([s.opacity_logits, dust.opacity_logits]), sh=torch.cat([s.sh, dust.sh]))
+
+
+def _bytes(q: codec.Quantized) -> int:
+    return sum(len(b) for _, b in codec.to_streams(q))
+
+
+def test_the_search_prunes_more_where_that_is_smaller_at_the_target():
+    scene = _with_faint_dust(surface_scene(1200), 1200)
+    analysis = codec.analyse(scene, codec.Settings(**TINY_SETTINGS))
+    cams = sf.orbit_cameras(scene, 4, 96, 72)
+    target = 34.0
+    fid = Fidelity(cams, render_all(scene, cams))
+    offset, quality, images, cache = pipeline._search(analysis, fid, target, None, 0.0, lambda _: None)
+    assert mean_psnr(images, fid.reference) >= target
+    assert offset < 0
+    chosen = cache[quality]
+    assert chosen.info["prune_offset"] == offset
+    assert any(p.screening for p in fid.probes) and any(not p.screening for p in fid.probes)
+
+    # against a search at the fixed threshold, on the same views: a smaller file at the same target
+    fixed: dict[float, codec.Quantized] = {}
+
+    def decode_at(q: float) -> Splats:
+        fixed[q] = codec.quantize(analysis, q)
+        return codec.dequantize(fixed[q])
+
+    q0, _ = search_quality(decode_at, Fidelity(cams, fid.reference), target, start=0.0)
+    assert len(chosen) < len(fixed[q0])
+    assert _bytes(chosen) < _bytes(fixed[q0])
