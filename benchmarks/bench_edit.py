@@ -1,14 +1,16 @@
 """Benchmark: `splatfield edit` against @playcanvas/splat-transform 3.7 (`-g cpu`) on the same files.
 
-Agreement (issue 11's bar), per scene file: ``splatfield edit IN OUT --rotate 30,45,60`` (run in-process
-through ``splatfield.cli.main``) against ``splat-transform -w -q -g cpu IN -r 30,45,60 OUT``: mean PSNR / SSIM /
-LPIPS of our output against splat-transform's over 8 orbit views of 640x480 framed on splat-transform's
-(``compare_scenes``; bar >= 45 dB on an SH-3 scene); ``--crop-box`` / ``--crop-sphere`` against ``-B`` / ``-S``:
-the counts (bar: equal) and whether the kept splats are the same ones; ``--translate 0.5,-1.25,2`` / ``--scale
-1.7`` against ``-t`` / ``-s``: the largest difference of any stored value. The box is the scene's 2-98% box
-shrunk to its central half, the sphere centred there with 0.3 of its diagonal as radius, both given in
-splat-transform's frame (the default of ``splatfield edit``). Times: ours in-process (load, edit, write),
-splat-transform's CLI wall time (node start included, ~0.3 s); the machine is shared, so both are upper bounds.
+Agreement (issue 11's bar), per scene file: ``splatfield edit IN OUT --frame playcanvas --rotate 30,45,60``
+(run in-process through ``splatfield.cli.main``) against ``splat-transform -w -q -g cpu IN -r 30,45,60 OUT``:
+mean PSNR / SSIM / LPIPS of our output against splat-transform's over 8 orbit views of 640x480 framed on
+splat-transform's (``compare_scenes``; bar >= 45 dB on an SH-3 scene); ``--crop-box`` / ``--crop-sphere`` against
+``-B`` / ``-S``: the counts (bar: equal) and whether the kept splats are the same ones; ``--translate
+0.5,-1.25,2`` / ``--scale 1.7`` against ``-t`` / ``-s``: the largest difference of any stored value. The box is
+the scene's 2-98% box shrunk to its central half, the sphere centred there with 0.3 of its diagonal as radius,
+both given in splat-transform's frame. Every run of ours passes ``--frame playcanvas`` (not the default of
+``splatfield edit``, which is the file's own frame), so both tools read the same numbers in the same frame.
+Times: ours in-process (load, edit, write), splat-transform's CLI wall time (node start included, ~0.3 s); the
+machine is shared, so both are upper bounds.
 Scenes: a generated capture-like SH-3 scene (validation) and fruit_drops_sh3.ply, the shared SH-3 scene, which
 is measured here once, as the bar's evaluation, and used for nothing else.
 
@@ -68,8 +70,9 @@ def _splat_transform(args: list[str]) -> tuple[float, subprocess.CompletedProces
 
 
 def _ours(src: Path, dst: Path, actions: list[str]) -> float:
+    """Seconds for ``splatfield edit src dst --frame playcanvas actions``: splat-transform's numbers, its frame."""
     start = time.perf_counter()
-    status = cli_main(["edit", str(src), str(dst), *actions])
+    status = cli_main(["edit", str(src), str(dst), "--frame", "playcanvas", *actions])
     if status != 0:
         raise RuntimeError(f"splatfield edit {' '.join(actions)} failed with status {status}")
     return time.perf_counter() - start

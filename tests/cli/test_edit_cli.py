@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -33,6 +34,35 @@ def test_edit_applies_actions_in_order_like_the_library(files, tmp_path, capsys)
     assert sf.load(out) == apply_actions(sf.load(a), actions)
     err = capsys.readouterr().err
     assert "--crop-box -0.3,-0.3,-0.3,0.3,0.3,0.3: 300 -> " in err and f"wrote {out}: " in err
+
+
+def test_the_default_frame_is_the_files_own_as_info_prints_it(tmp_path, capsys):
+    src = tmp_path / "offset.ply"
+    scene = random_splats(400, 1, seed=3, extent=0.5)
+    sf.save(scene.replace(means=scene.means + torch.tensor([2.0, -1.0, 0.5])), src)  # off the z axis
+    scene = sf.load(src)
+    moved = tmp_path / "moved.ply"
+    assert main(["edit", str(src), str(moved), "--translate", "1,2,3"]) == 0
+    out = sf.load(moved)
+    offset = torch.tensor([1.0, 2.0, 3.0], dtype=torch.float64)
+    assert torch.equal(out.means, (scene.means.double() + offset).float())
+    assert torch.equal(out.quats, scene.quats) and torch.equal(out.sh, scene.sh)
+
+    capsys.readouterr()
+    assert main(["info", str(src), "--json"]) == 0
+    bounds = json.loads(capsys.readouterr().out)["bounds"]
+    lo, hi = bounds["robust_min"], bounds["robust_max"]
+    box = ",".join(repr(v) for v in [*lo, *hi])
+    cropped = tmp_path / "cropped.ply"
+    assert main(["edit", str(src), str(cropped), "--crop-box", box]) == 0
+    x = scene.means.double()
+    inside = ((x >= torch.tensor(lo, dtype=torch.float64)) & (x <= torch.tensor(hi, dtype=torch.float64))).all(1)
+    assert 0 < int(inside.sum()) < len(scene)
+    assert torch.equal(sf.load(cropped).means, scene.means[inside])
+    # in splat-transform's frame the same numbers name the region turned 180 degrees about z: none of the scene
+    turned = tmp_path / "turned.ply"
+    assert main(["edit", str(src), str(turned), "--frame", "playcanvas", "--crop-box", box]) == 0
+    assert len(sf.load(turned)) == 0
 
 
 def test_several_inputs_are_merged_first(files, tmp_path, capsys):

@@ -55,9 +55,33 @@ def test_playcanvas_frame_is_a_half_turn_about_z_exact_and_its_own_inverse():
 
 def test_actions_read_coordinates_in_the_chosen_frame():
     s = small_scene(sh_degree=1)
-    up = apply_actions(s, [("translate", "0,1,0")])  # default: PlayCanvas's frame, y up
+    up = apply_actions(s, [("translate", "0,1,0")], frame="playcanvas")  # PlayCanvas's frame: y up
     torch.testing.assert_close(up.means, s.means + torch.tensor([0.0, -1.0, 0.0]))
     same = apply_actions(s, [("translate", "0,1,0")], frame="ply")
     torch.testing.assert_close(same.means, s.means + torch.tensor([0.0, 1.0, 0.0]))
-    kept = apply_actions(s, [("keep", "x > 0.1")])
+    kept = apply_actions(s, [("keep", "x > 0.1")], frame="playcanvas")
     assert torch.equal(kept.means, s.means[s.means[:, 0] < -0.1])
+
+
+def test_the_default_frame_is_the_scenes_own():
+    s = small_scene(sh_degree=2)
+    moved = apply_actions(s, [("translate", "1,2,3")])
+    assert torch.equal(moved.means, (s.means.double() + torch.tensor([1.0, 2.0, 3.0], dtype=torch.float64)).float())
+    assert torch.equal(moved.quats, s.quats) and torch.equal(moved.sh, s.sh)
+    kept = apply_actions(s, [("keep", "x > 0.1")])
+    assert torch.equal(kept.means, s.means[s.means[:, 0] > 0.1])
+    actions = [("rotate", "10,-20,35"), ("crop-box", "-0.3,-0.2,-0.3,0.2,0.3,0.25"), ("scale", "1.5")]
+    assert apply_actions(s, actions) == apply_actions(s, actions, frame="ply")
+
+
+def test_a_splat_transform_line_in_the_files_frame_has_x_and_y_negated():
+    # docs/EDIT.md: -t x,y,z is --translate -x,-y,z; -r a,b,c is --rotate -a,-b,c; -B x,y,z,X,Y,Z is
+    # --crop-box -X,-Y,z,-x,-y,Z
+    s = small_scene(200, sh_degree=3)
+    theirs = apply_actions(s, [("rotate", "30,45,60"), ("translate", "0.1,-0.2,0.3"),
+                               ("crop-box", "-0.3,-0.3,-0.3,0.2,0.3,0.25")], frame="playcanvas")
+    ours = apply_actions(s, [("rotate", "-30,-45,60"), ("translate", "-0.1,0.2,0.3"),
+                             ("crop-box", "-0.2,-0.3,-0.3,0.3,0.3,0.25")])
+    assert 0 < len(ours) == len(theirs) < len(s)
+    torch.testing.assert_close(ours.means, theirs.means, atol=1e-6, rtol=0)
+    torch.testing.assert_close(ours.sh, theirs.sh, atol=1e-5, rtol=0)

@@ -1,5 +1,6 @@
 """splatfield edit against @playcanvas/splat-transform 3.7 on the same small generated PLY file: the same
-actions give the same splats (skipped when node_modules/.bin/splat-transform is not installed)."""
+actions, ours with ``--frame playcanvas`` (splat-transform's frame), give the same splats (skipped when
+node_modules/.bin/splat-transform is not installed)."""
 
 from __future__ import annotations
 
@@ -25,7 +26,7 @@ def scene_file(tmp_path_factory) -> Path:
 def _both(splat_transform: Path, src: Path, tmp: Path, ours: list[str], theirs: list[str]):
     subprocess.run([str(splat_transform), "-w", "-q", "-g", "cpu", str(src), *theirs, str(tmp / "st.ply")],
                    check=True, capture_output=True, timeout=120)
-    assert main(["edit", str(src), str(tmp / "ours.ply"), *ours]) == 0
+    assert main(["edit", str(src), str(tmp / "ours.ply"), "--frame", "playcanvas", *ours]) == 0
     return sf.load(tmp / "ours.ply"), sf.load(tmp / "st.ply")
 
 

@@ -19,8 +19,8 @@ from ._app import SpzFrame, SpzFrameOption, _check_destination, _load, _progress
 
 
 class Frame(str, Enum):
-    playcanvas = "playcanvas"
     ply = "ply"
+    playcanvas = "playcanvas"
 
 
 def _actions_help() -> str:
@@ -68,7 +68,9 @@ def parse_edit_arguments(args: list[str]) -> tuple[list[str], list[tuple[str, An
 _HELP = (
     "Merge IN [IN2 ...] into OUT, applying the actions in the order given.\n\n"
     "Several inputs are merged first (SH zero-padded to the highest degree, extras columns aligned). Each action "
-    "prints its splat counts; the last line says what OUT holds. Expressions (--keep, --delete) compare "
+    "prints its splat counts; the last line says what OUT holds. Coordinates and angles are in the file's own "
+    "frame, the one `splatfield info` prints bounds in; --frame playcanvas takes a splat-transform command line "
+    "verbatim. Expressions (--keep, --delete) compare "
     "attributes: opacity, scale_max, scale_min, volume, luminance, r, g, b, x, y, z, stored fields (opacity_raw, "
     "scale_0_raw, rot_0, f_rest_3, ...) and extras columns, with < <= > >= == !=, and, or, not and parentheses."
     "\n\nExample: [bold]splatfield edit scene.ply out.ply --rotate 0,0,180 --crop-box -2,-2,-2,2,2,2 "
@@ -85,9 +87,10 @@ _HELP = (
 def edit(
     ctx: typer.Context,
     frame: Annotated[Frame, typer.Option(
-        help="Frame of the actions' coordinates and angles: 'playcanvas' is splat-transform's (a PLY scene "
-        "turned 180 degrees about z: x left, y up), so its commands carry over; 'ply' is the file's own.",
-    )] = Frame.playcanvas,
+        help="Frame of the actions' coordinates and angles: 'ply' is the file's own, as `splatfield info` "
+        "prints bounds; 'playcanvas' takes a splat-transform command line verbatim (splat-transform reads "
+        "coordinates in PlayCanvas's frame: the PLY scene turned 180 degrees about z, x left, y up).",
+    )] = Frame.ply,
     spz_frame: SpzFrameOption = SpzFrame.rdf,
 ) -> None:
     """Merge the inputs into OUT, applying the actions in the order given (the --help text is ``_HELP``)."""

@@ -9,10 +9,13 @@ Convention:
       works for "-"), the value either the command line's text ("1,2,3") or the Python value it stands for
       ((1, 2, 3)); flags take None.
     - ``frame`` says which frame coordinates, Euler angles and the attributes x, y, z, rot_*, f_rest_* of
-      every action are in (:mod:`splatfield.edit.frames`). The default, "playcanvas", is splat-transform
-      3.7's, so the same actions do what its ``-t -r -s -B -S`` do to the same PLY file; "ply" is the
-      scene's own frame. The scene is turned into the frame before the first action and back after the last,
-      both exactly.
+      every action are in (:mod:`splatfield.edit.frames`). The default, "ply", is the scene's own frame, the
+      frame of :class:`~splatfield.Splats` that every other splatfield command speaks (the bounds of
+      ``splatfield info``, the cameras of ``render`` and ``compare``), so a box read off ``info`` crops that
+      region. "playcanvas" is splat-transform 3.7's (the PLY scene turned 180 degrees about z), for taking a
+      splat-transform command line verbatim: the same actions then do what its ``-t -r -s -B -S`` do to the
+      same PLY file. In that frame the scene is turned into it before the first action and back after the
+      last, both exactly.
     - Every action is checked before the first one runs, so a bad action fails before any work.
 """
 
@@ -185,13 +188,14 @@ def check_actions(actions: Sequence[tuple[str, Any]]) -> list[tuple[ActionSpec, 
     return checked
 
 
-def apply_actions(splats: Splats, actions: Sequence[tuple[str, Any]], frame: str = "playcanvas",
+def apply_actions(splats: Splats, actions: Sequence[tuple[str, Any]], frame: str = "ply",
                   on_action: Callable[[ActionResult], None] | None = None) -> Splats:
     """``splats`` after each of ``actions`` in order (see the module's convention).
 
     Args:
         actions: (name, value) pairs, e.g. ``("crop-box", "-1,-1,-1,1,1,1")`` or ``("scale", 2.0)``.
-        frame: "playcanvas" (splat-transform's) or "ply" (the scene's own).
+        frame: "ply" (the scene's own, default) or "playcanvas" (splat-transform's, to take its command
+            lines verbatim).
         on_action: called after each action with its :class:`ActionResult` (progress, logs).
     """
     check_frame(frame)
