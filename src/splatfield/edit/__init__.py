@@ -6,11 +6,13 @@ Selections: ``in_box``, ``in_oriented_box``, ``in_sphere``, ``in_half_space`` (r
 ``in_rectangle``, ``in_polygon``, ``in_image_mask`` (drawn on a camera's image). Operations: ``keep``,
 ``delete``, ``crop_box``, ``crop_sphere``, ``filter_nan``, ``filter_sh``, ``translate``, ``rotate``, ``scale``,
 ``similarity_transform``, ``merge``, ``morton_reorder``, ``remove_floaters``; SH rotation ``rotate_sh``;
-frames and Euler angles in :mod:`splatfield.edit.frames`. Also recolouring by label and side-by-side layout.
+frames and Euler angles in :mod:`splatfield.edit.frames`. Also recolouring by label and side-by-side layout,
+and collision / contact between scenes or selections (``collide``).
 """
 
 from .actions import ACTIONS, ActionResult, ActionSpec, apply_actions
 from .attributes import attribute, attribute_names, has_label, in_range
+from .collide import Collision, collide
 from .compose import side_by_side
 from .expression import Expression, parse_expression, select
 from .filters import crop_box, crop_sphere, delete, filter_nan, filter_sh, finite_mask, keep
@@ -32,4 +34,5 @@ __all__ = [
     "in_sphere", "keep", "merge", "morton_reorder", "parse_expression", "remove_floaters", "rotate",
     "rotate_sh", "rotation_in_ply_frame", "scale", "select", "side_by_side", "similarity_transform",
     "to_playcanvas_frame", "translate", "wigner_d_matrices",
+    "Collision", "collide",
 ]
