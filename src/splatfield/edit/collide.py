@@ -16,22 +16,36 @@ Convention:
       separates them. ``direction`` is the unit d that attains it, pointing from a towards b; in both cases b
       translated by ``-margin * direction`` just touches a.
     - Contact: a pair (i in a, j in b) of significant Gaussians whose k-sigma ellipsoids intersect (an
-      exact test). ``contact_box`` bounds one point per contacting pair: the point where their ellipsoids
-      would first touch if k grew from 0, which lies inside both.
+      exact test, up to thickening each ellipsoid's smallest axis to 1e-5 of its largest). ``contact_box``
+      bounds one point of each contacting pair's intersection (a centre inside the other ellipsoid, or a
+      point found on the way to where they would first touch if both grew): a box inside the bounding box
+      of the contact region, close to it when many pairs touch.
 
-How the margin is computed: each ellipsoid ``mu + A u`` (A = k R S, |u| <= 1) is sampled at the 32 fixed
+How the margin is computed. Each ellipsoid ``mu + A u`` (A = k R S, |u| <= 1) is sampled at the 32 fixed
 points ``u_j`` of :data:`ELLIPSOID_POINTS`, whose hull contains the ball of radius
-:data:`ELLIPSOID_INRADIUS` (0.886), so the sampled hull P of a side lies between the hull of the
-0.886k-sigma ellipsoids and H. Gaussians whose bounding sphere lies inside a coarse inner polytope of the
-side are culled first (they cannot add a vertex), then Qhull gives P's vertices. Linear programs
-(``scipy.optimize.linprog``, HiGHS) on the vertices decide exactly whether the two P intersect and find the
-best direction: for disjoint P the Euclidean distance (a concave maximisation over the unit ball, solved by
-cutting planes: exact to 1e-9 of the scene size); for overlapping P the penetration depth as the farthest
-vertex of the polar body of P_a - P_b, by LP ascent from the best of the hulls' facet normals and 256 fixed
-directions (the global optimum in practice; in theory a local one). ``margin`` is then the exact gap of the
-true hulls H along that direction, a lower bound of the exact margin; ``margin_bound``, the margin of the
-sampled hulls, is an upper bound (for overlap: up to the local-optimum caveat), so their difference bounds
-the error.
+:data:`ELLIPSOID_INRADIUS` (0.886): the sampled hull P of a side lies between the hull of the
+0.886k-sigma ellipsoids and H. Before sampling, the Gaussians whose bounding sphere lies inside an inner
+polytope (spanned by the exact support points along 128 directions) are culled: they can neither add a
+vertex nor attain the support of H along any direction; the others, the rim, are few (hundreds for a
+150k-splat capture). Qhull gives P's vertices, and linear programs (``scipy.optimize.linprog``, HiGHS) on
+them decide exactly whether the two P intersect (an LP whose optimum is 0 exactly when they do) and find
+the best direction: for disjoint P the Euclidean distance, a concave maximisation over the unit ball
+solved by cutting planes (to 1e-7 of the scene size); for overlapping P the penetration depth, the
+farthest vertex of the polar body of P_a - P_b, by LP ascent from the best of the hulls' facet normals and
+256 fixed directions (the global optimum in practice; in theory a local one). Last, the exact gap of the
+true hulls ``g(d) = -h_a(d) - h_b(-d)`` is maximised by Nelder-Mead about that direction over the rims.
+``margin`` is g there: exact along ``direction`` and a lower bound of the margin; ``margin_bound``, the
+margin of the sampled hulls, is an upper bound (for overlap: up to the local-optimum caveat).
+
+How contacts are found. Only Gaussians whose bounding sphere (radius k * largest scale) meets the other
+side's outer polytope ``{x : d . x <= h(d)}`` (exact supports along the 128 directions and +-direction)
+can touch it. Those are split into powers-of-two classes of bounding radius; for each pair of classes, the
+class of larger radii is hashed into a grid of cells half as wide as the largest sum of two radii, and
+each Gaussian of the other class visits the cells its reach meets (a numba kernel, parallel over the
+queries, in Morton order): pairs whose bounding spheres meet are tested exactly, after cheap separating-axis
+rejections (the centre line and each one's shortest axis, with exact projections). A k-d tree's pair lists
+cost more than the tests themselves on dense contact (scipy's ``cKDTree.sparse_distance_matrix``: 13 s
+for the 86M candidate pairs of two superimposed 150k-splat captures); the grid never stores a pair.
 """
 
 from __future__ import annotations
@@ -72,7 +86,7 @@ ELLIPSOID_POINTS = fibonacci_sphere(32)
 ELLIPSOID_INRADIUS = float(-ConvexHull(ELLIPSOID_POINTS).equations[:, 3].max())
 _CULL_DIRECTIONS = fibonacci_sphere(128)  # argmax Gaussians along these span a side's inner polytope
 _START_DIRECTIONS = fibonacci_sphere(256)  # penetration-depth starts, with the hulls' facet normals
-_CHUNK = 8192  # Gaussians per vectorised block (bounds the (chunk, 3, directions) temporaries)
+_CHUNK = 8192  # Gaussians per vectorised block (bounds the (directions, chunk) temporaries)
 _FLAT_RATIO = 1e-5  # the pair test thickens each Gaussian's smallest scale to this fraction of its largest
 _LP_TOL = 1e-7  # in units of the scene size (the LPs run on coordinates normalised to it; HiGHS: ~1e-9)
 
@@ -94,7 +108,8 @@ class Collision:
         contacts: pairs of significant Gaussians (one of each side) whose k-sigma ellipsoids intersect.
         contact_mask_a: (len(a),) bool, the Gaussians of a in some contacting pair (a selection of a).
         contact_mask_b: (len(b),) bool, likewise for b.
-        contact_box: (2, 3) min and max corner of the contact points, or None without contacts.
+        contact_box: (2, 3) min and max corner of one point of each contacting pair's intersection, or
+            None without contacts.
         hull_a: (n, 3) vertices of a's sampled hull.
         hull_b: (n, 3) vertices of b's sampled hull.
         significant_a: Gaussians of a that count (opacity > min_opacity).
@@ -139,8 +154,8 @@ class Collision:
         box = None if self.contact_box is None else {"min": self.contact_box[0].tolist(),
                                                       "max": self.contact_box[1].tolist()}
         return {
-            "intersect": self.intersect, "verdict": self.verdict, "margin": self.margin,
-            "margin_bound": self.margin_bound, "direction": self.direction.tolist(), "contacts": self.contacts,
+            "intersect": self.intersect, "margin": self.margin, "contacts": self.contacts, "verdict": self.verdict,
+            "margin_bound": self.margin_bound, "direction": self.direction.tolist(),
             "contacts_a": self.contacts_a, "contacts_b": self.contacts_b, "contact_box": box,
             "significant_a": self.significant_a, "significant_b": self.significant_b,
             "hull_vertices_a": len(self.hull_a), "hull_vertices_b": len(self.hull_b), "size": self.size,
@@ -453,16 +468,8 @@ def _solve(c: Any, a_ub: np.ndarray, b_ub: np.ndarray, bounds: list) -> Any:
 # ---------------------------------------------------------------------- Gaussian-level contacts
 def _contacts(ea: _Extents, eb: _Extents, rim_a: _Extents, rim_b: _Extents, direction: np.ndarray,
               on_progress: Callable[[int, int], None] | None) -> tuple[int, np.ndarray, np.ndarray, np.ndarray | None]:
-    """Pairs of intersecting ellipsoids: (count, input rows of a and of b in some pair, contact box).
-
-    Broad phase: a Gaussian can only touch the other side if its bounding sphere meets the other's outer
-    polytope ``{x : d . x <= h(d)}`` (exact supports h along the cull directions and +-``direction``).
-    The survivors are split into powers-of-two classes of bounding radius; for each pair of classes, the
-    class of larger radii is hashed into a grid of cells as wide as the largest reach between the two, and
-    each Gaussian of the other class visits the at most 27 cells around it: pairs whose bounding spheres
-    meet go to the exact test. (A k-d tree's pair lists cost more than the tests themselves on dense
-    contact: 13 s for the 86M candidate pairs of two superimposed 150k-splat scenes.)
-    """
+    """Pairs of intersecting ellipsoids: (count, input rows of a and of b in some pair, contact box); the
+    module docstring describes the search."""
     dirs = np.concatenate([_CULL_DIRECTIONS, direction[None], -direction[None]])
     near_a, near_b = _near(ea, dirs, rim_b.support(dirs)), _near(eb, dirs, rim_a.support(dirs))
     if not len(near_a) or not len(near_b):
