@@ -127,3 +127,25 @@ def extent_size(s: Splats, k: float = 2.0, min_opacity: float = 0.1) -> float:
     s = s[s.opacities > min_opacity].to(dtype=torch.float64)
     half = k * torch.sqrt(torch.diagonal(s.covariances, dim1=1, dim2=2))
     return float(((s.means + half).amax(0) - (s.means - half).amin(0)).max())
+
+
+def touching_length(s: Splats, u: np.ndarray, k: float = 2.0, min_opacity: float = 0.1, n_dirs: int = 6000) -> float:
+    """The length L for which ``s`` and ``s`` moved by L u (unit) just touch: with w(d) = h(d) + h(-d) the
+    width of s's hull along d, the margin of the pair is max_d (L d.u - w(d)), zero at
+    L = min over d.u > 0 of w(d) / (d.u); brute force over directions, then Nelder-Mead."""
+    h = _support(s, k, min_opacity)
+
+    def ratio(dirs: np.ndarray) -> np.ndarray:
+        along = dirs @ u
+        return np.where(along > 1e-3, (h(dirs) + h(-dirs)) / np.maximum(along, 1e-3), np.inf)
+
+    dirs = fibonacci(n_dirs)
+    d = dirs[int(np.argmin(ratio(dirs)))]
+
+    def at(x: np.ndarray) -> float:
+        v = np.array([[math.cos(x[0]) * math.cos(x[1]), math.cos(x[0]) * math.sin(x[1]), math.sin(x[0])]])
+        return float(ratio(v)[0])
+
+    res = minimize(at, [math.asin(np.clip(d[2], -1, 1)), math.atan2(d[1], d[0])], method="Nelder-Mead",
+                   options={"xatol": 1e-10, "fatol": 1e-13, "maxfev": 2000})
+    return float(res.fun)

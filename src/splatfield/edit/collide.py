@@ -86,6 +86,10 @@ ELLIPSOID_POINTS = fibonacci_sphere(32)
 ELLIPSOID_INRADIUS = float(-ConvexHull(ELLIPSOID_POINTS).equations[:, 3].max())
 _CULL_DIRECTIONS = fibonacci_sphere(128)  # argmax Gaussians along these span a side's inner polytope
 _START_DIRECTIONS = fibonacci_sphere(256)  # penetration-depth starts, with the hulls' facet normals
+_DENSE_DIRECTIONS = fibonacci_sphere(1024)  # support points of a rim too large to sample
+_POINT_BUDGET = 250_000  # sampled points of a rim (32 per ellipsoid) beyond which it is not sampled
+_MAX_VERTICES = 4096
+_REDUCE_DIRECTIONS = fibonacci_sphere(_MAX_VERTICES)
 _CHUNK = 8192  # Gaussians per vectorised block (bounds the (directions, chunk) temporaries)
 _FLAT_RATIO = 1e-5  # the pair test thickens each Gaussian's smallest scale to this fraction of its largest
 _LP_TOL = 1e-7  # in units of the scene size (the LPs run on coordinates normalised to it; HiGHS: ~1e-9)
@@ -202,11 +206,10 @@ def collide(
     unit = max(float(np.linalg.norm(hi - lo)), 1e-30)  # the LPs work in coordinates of about unit size
     tol = DEFAULT_TOLERANCE * size if tolerance is None else float(tolerance)
 
-    (hull_a, rim_a), (hull_b, rim_b) = ea.sampled_hull(), eb.sampled_hull()
-    va, vb = hull_a.points[hull_a.vertices], hull_b.points[hull_b.vertices]
-    bound, direction = _hull_margin((va - origin) / unit, (vb - origin) / unit,
-                                    hull_a.equations[:, :3], hull_b.equations[:, :3])
-    margin, direction = _refine(rim_a, rim_b, direction)
+    hull_a, hull_b = ea.hull(), eb.hull()
+    rim_a, rim_b, va, vb = hull_a.rim, hull_b.rim, hull_a.vertices, hull_b.vertices
+    bound, direction = _hull_margin((va - origin) / unit, (vb - origin) / unit, hull_a.normals, hull_b.normals)
+    margin, direction = _refine(rim_a, rim_b, direction, unit)
     mask_a, mask_b = np.zeros(len(a), bool), np.zeros(len(b), bool)
     contacts, box = 0, None
     if margin <= 0:  # a positive margin is exact along `direction`: the true hulls are apart, nothing touches
@@ -277,17 +280,9 @@ class _Extents:
     def support_max(self, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Exact support of the union of the ellipsoids along (m, 3) unit directions and the ellipsoid
         attaining it: (m,) values ``max_i c_i . d + sqrt(d^T A_i A_i^T d)`` and (m,) rows i."""
-        d = directions
-        quadratic = np.stack([d[:, 0] ** 2, d[:, 1] ** 2, d[:, 2] ** 2, 2 * d[:, 0] * d[:, 1],
-                              2 * d[:, 0] * d[:, 2], 2 * d[:, 1] * d[:, 2]], 1)
-        best, row = np.full(len(d), -np.inf), np.zeros(len(d), np.int64)
-        for s in range(0, len(self.centres), _CHUNK):
-            e = s + _CHUNK
-            values = d @ self.centres[s:e].T + np.sqrt(np.maximum(quadratic @ self.shape[s:e].T, 0))  # (m, block)
-            i = values.argmax(1)
-            v = values[np.arange(len(d)), i]
-            better = v > best
-            best[better], row[better] = v[better], i[better] + s
+        best, row = np.empty(len(directions)), np.empty(len(directions), np.int64)
+        _support_kernel(np.ascontiguousarray(directions, dtype=np.float64), self.centres, self.shape, self.radius,
+                        best, row)
         return best, row
 
     def support(self, directions: np.ndarray) -> np.ndarray:
@@ -309,18 +304,20 @@ class _Extents:
         pts = self.centres[rows, None, :] + np.einsum("nij,mj->nmi", axes, ELLIPSOID_POINTS)
         return pts.reshape(-1, 3)
 
-    def sampled_hull(self) -> tuple[ConvexHull, _Extents]:
-        """Qhull of points on the ellipsoids that contains every one shrunk to ELLIPSOID_INRADIUS, and the
-        ellipsoids that can reach the hull's boundary (the rim).
+    def hull(self) -> _Hull:
+        """A polytope inside the hull H of the ellipsoids, close to it, and the ellipsoids that reach H's
+        boundary (the rim).
 
         The points of the ellipsoids farthest along the 128 cull directions span an inner polytope Q. An
-        ellipsoid whose bounding sphere lies inside Q is culled: Q's vertices are among the hull's points,
-        so the hull contains it whole, and it never attains the support of the union. The others (the rim)
-        are sampled at ELLIPSOID_POINTS.
+        ellipsoid whose bounding sphere lies inside Q is culled: Q's vertices are among the polytope's
+        points, so the polytope contains it whole, and it never attains the support of H. The others, the
+        rim, are sampled at ELLIPSOID_POINTS; a rim too large for that (a convex shell of splats, where every
+        splat is on the hull) gives instead its exact support points along 1024 directions. Beyond 4096
+        vertices, only those extreme along 4096 directions are kept (a sub-polytope: still inside H).
         """
         n = len(self.centres)
         if n <= 64:
-            return _qhull(self.points(np.arange(n))), self
+            return _Hull.of(self.points(np.arange(n)), self)
         extreme = self.support_max(_CULL_DIRECTIONS)[1]
         inner = _qhull(self.support_points(_CULL_DIRECTIONS, extreme))
         corners = inner.points[inner.vertices]
@@ -332,8 +329,32 @@ class _Extents:
             e = s + _CHUNK
             keep[s:e] = (self.centres[s:e] @ normals.T + offsets).max(1) + self.radius[s:e] > -slack
         keep[extreme] = True
-        rows = np.flatnonzero(keep)
-        return _qhull(np.concatenate([corners, self.points(rows)])), self.subset(rows)
+        rim = self.subset(np.flatnonzero(keep))
+        if len(rim.index) * len(ELLIPSOID_POINTS) <= _POINT_BUDGET:
+            samples = rim.points(np.arange(len(rim.index)))
+        else:
+            samples = rim.support_points(_DENSE_DIRECTIONS)
+        return _Hull.of(np.concatenate([corners, samples]), rim)
+
+
+@dataclass(frozen=True)
+class _Hull:
+    """A side's polytope (vertices, outward unit facet normals) inside its hull H, and the rim ellipsoids."""
+
+    vertices: np.ndarray
+    normals: np.ndarray
+    rim: _Extents
+
+    @classmethod
+    def of(cls, points: np.ndarray, rim: _Extents) -> _Hull:
+        hull = _qhull(points)
+        vertices = hull.points[hull.vertices]
+        if len(vertices) > _MAX_VERTICES:
+            extreme = np.unique(np.concatenate([
+                (_REDUCE_DIRECTIONS[s:s + 512] @ vertices.T).argmax(1) for s in range(0, _MAX_VERTICES, 512)]))
+            hull = _qhull(vertices[extreme])
+            vertices = hull.points[hull.vertices]
+        return cls(vertices, hull.equations[:, :3], rim)
 
 
 def _shape_entries(axes: np.ndarray) -> np.ndarray:
@@ -394,7 +415,8 @@ def _penetration(va: np.ndarray, vb: np.ndarray, normals_a: np.ndarray,
     ascent: maximise u . d over the polar body, set u = d / |d|, repeat; |d| grows at every step.
     """
     def h(dirs: np.ndarray) -> np.ndarray:
-        return (dirs @ va.T).max(1) - (dirs @ vb.T).min(1)
+        return np.concatenate([(d @ va.T).max(1) - (d @ vb.T).min(1) for d in np.array_split(
+            dirs, max(1, len(dirs) // 256))])
 
     starts = np.concatenate([_START_DIRECTIONS, normals_a, -normals_b])
     starts = starts[np.argsort(h(starts))]
@@ -426,7 +448,7 @@ def _penetration(va: np.ndarray, vb: np.ndarray, normals_a: np.ndarray,
     return -best_depth, best_dir
 
 
-def _refine(ea: _Extents, eb: _Extents, direction: np.ndarray) -> tuple[float, np.ndarray]:
+def _refine(ea: _Extents, eb: _Extents, direction: np.ndarray, scale: float) -> tuple[float, np.ndarray]:
     """The exact margin of the true hulls along unit ``direction``, polished by Nelder-Mead.
 
     The gap along d, ``g(d) = -h_a(d) - h_b(-d)`` with the exact supports, is maximised over unit d near the
@@ -451,8 +473,8 @@ def _refine(ea: _Extents, eb: _Extents, direction: np.ndarray) -> tuple[float, n
     start = -negative_gap(np.zeros(2))
     step = 0.02  # radians: the LP's direction is off by about the sampling's angular error or less
     res = minimize(negative_gap, np.zeros(2), method="Nelder-Mead",
-                   options={"initial_simplex": [[0, 0], [step, 0], [0, step]], "xatol": 1e-9, "fatol": 0,
-                            "maxfev": 400})
+                   options={"initial_simplex": [[0, 0], [step, 0], [0, step]], "xatol": 1e-8,
+                            "fatol": 1e-12 * scale, "maxfev": 400})
     if -res.fun <= start:
         return start, direction
     return float(-res.fun), unit(res.x)
@@ -547,6 +569,23 @@ def _thickened_shapes(e: _Extents, floor: float) -> np.ndarray:
     thin = semi.argmin(1)
     rows = np.arange(len(semi))
     return np.concatenate([shape, _inverse6(shape), e.rotations[rows, :, thin], semi[rows, thin, None]], 1)
+
+
+@njit(parallel=True, cache=True)
+def _support_kernel(directions, centres, shape, radius, best, row):  # pragma: no cover (compiled)
+    """Per direction d, the largest c . d + sqrt(d^T P d) and where; c . d + radius bounds it from above, so
+    most ellipsoids cost a dot product."""
+    for m in prange(len(directions)):
+        dx, dy, dz = directions[m, 0], directions[m, 1], directions[m, 2]
+        b, r = -np.inf, 0
+        for i in range(len(centres)):
+            linear = centres[i, 0] * dx + centres[i, 1] * dy + centres[i, 2] * dz
+            if linear + radius[i] <= b:
+                continue
+            value = linear + math.sqrt(max(_quadratic(shape[i], 0, dx, dy, dz), 0.0))
+            if value > b:
+                b, r = value, i
+        best[m], row[m] = b, r
 
 
 @njit(cache=True, inline="always")
