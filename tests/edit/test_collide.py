@@ -148,6 +148,18 @@ def test_ball_inside_a_shell_overlaps_by_hull_only():
     assert r.margin == pytest.approx(-(1.4 + 2 * K * SIGMA), abs=0.01)
 
 
+@pytest.mark.parametrize("gap", [0.2, -0.3])
+def test_convex_shell_with_every_splat_on_its_hull(gap):
+    """A dense sphere of splats: all of them reach the hull, too many to sample (the support-point path)."""
+    a = ball_shell(9000, 1.0, 0.01)
+    b = moved(a, [2 * (1 + K * 0.01) + gap, 0, 0])
+    r = collide(a, b)
+    assert r.verdict == ("disjoint" if gap > 0 else "overlapping")
+    assert len(r.hull_a) <= 4096
+    assert r.margin == pytest.approx(reference_margin(a, b, n_dirs=2000, starts=2), abs=PRECISION * 2.04)
+    assert r.margin == pytest.approx(gap, abs=0.002)  # two balls: the gap between the spheres
+
+
 def _single(centre, sigma, opacity_logit=4.0) -> Splats:
     return Splats.from_numpy(means=np.array([centre], float), quats=np.array([[1.0, 0, 0, 0]]),
                              log_scales=np.full((1, 3), math.log(sigma)), opacity_logits=np.array([opacity_logit]),

@@ -23,19 +23,22 @@ Convention:
 
 How the margin is computed. Each ellipsoid ``mu + A u`` (A = k R S, |u| <= 1) is sampled at the 32 fixed
 points ``u_j`` of :data:`ELLIPSOID_POINTS`, whose hull contains the ball of radius
-:data:`ELLIPSOID_INRADIUS` (0.886): the sampled hull P of a side lies between the hull of the
+:data:`ELLIPSOID_INRADIUS` (0.886): the sampled polytope P of a side lies between the hull of the
 0.886k-sigma ellipsoids and H. Before sampling, the Gaussians whose bounding sphere lies inside an inner
 polytope (spanned by the exact support points along 128 directions) are culled: they can neither add a
-vertex nor attain the support of H along any direction; the others, the rim, are few (hundreds for a
-150k-splat capture). Qhull gives P's vertices, and linear programs (``scipy.optimize.linprog``, HiGHS) on
-them decide exactly whether the two P intersect (an LP whose optimum is 0 exactly when they do) and find
-the best direction: for disjoint P the Euclidean distance, a concave maximisation over the unit ball
-solved by cutting planes (to 1e-7 of the scene size); for overlapping P the penetration depth, the
-farthest vertex of the polar body of P_a - P_b, by LP ascent from the best of the hulls' facet normals and
-256 fixed directions (the global optimum in practice; in theory a local one). Last, the exact gap of the
-true hulls ``g(d) = -h_a(d) - h_b(-d)`` is maximised by Nelder-Mead about that direction over the rims.
-``margin`` is g there: exact along ``direction`` and a lower bound of the margin; ``margin_bound``, the
-margin of the sampled hulls, is an upper bound (for overlap: up to the local-optimum caveat).
+vertex nor attain the support of H along any direction. The others, the rim, are few (hundreds for a
+150k-splat capture); a rim of more than 7,800 Gaussians (a convex shell of splats, every one on the hull)
+gives instead its exact support points along 1024 directions, and a polytope of more than 4096 vertices
+keeps those extreme along 4096 directions: P stays inside H either way. Linear programs
+(``scipy.optimize.linprog``, HiGHS) on P's vertices decide exactly whether the two P intersect (an LP whose
+optimum is 0 exactly when they do) and find the best direction: for disjoint P the Euclidean distance, a
+concave maximisation over the unit ball solved by cutting planes (to 1e-7 of the scene size); for
+overlapping P the penetration depth, the farthest vertex of the polar body of P_a - P_b, by LP ascent from
+the best of the polytopes' facet normals and 256 fixed directions (the global optimum in practice; in
+theory a local one). Last, the exact gap of the true hulls ``g(d) = -h_a(d) - h_b(-d)`` is maximised by
+Nelder-Mead about that direction, over the rims. ``margin`` is g there: exact along ``direction`` and a
+lower bound of the margin; ``margin_bound``, the margin of the polytopes, is an upper bound (for overlap:
+up to the local-optimum caveat).
 
 How contacts are found. Only Gaussians whose bounding sphere (radius k * largest scale) meets the other
 side's outer polytope ``{x : d . x <= h(d)}`` (exact supports along the 128 directions and +-direction)
@@ -106,16 +109,16 @@ class Collision:
             (the hulls overlap by more than the tolerance but no two significant Gaussians touch: an object
             inside a ring, say).
         margin: signed distance of the hulls along ``direction``, exact there; a lower bound of the margin.
-        margin_bound: the margin of the sampled hulls, an upper bound; ``margin_bound - margin`` bounds the
-            error.
+        margin_bound: the margin of the polytopes inside the hulls, an upper bound; ``margin_bound - margin``
+            bounds the error.
         direction: (3,) unit vector from a towards b; b moved by ``-margin * direction`` just touches a.
         contacts: pairs of significant Gaussians (one of each side) whose k-sigma ellipsoids intersect.
         contact_mask_a: (len(a),) bool, the Gaussians of a in some contacting pair (a selection of a).
         contact_mask_b: (len(b),) bool, likewise for b.
         contact_box: (2, 3) min and max corner of one point of each contacting pair's intersection, or
             None without contacts.
-        hull_a: (n, 3) vertices of a's sampled hull.
-        hull_b: (n, 3) vertices of b's sampled hull.
+        hull_a: (n, 3) vertices of a's polytope (inside its hull H; the module docstring).
+        hull_b: (n, 3) likewise for b.
         significant_a: Gaussians of a that count (opacity > min_opacity).
         significant_b: likewise for b.
         size: the scene size the relative tolerance refers to: the larger bounding-box diagonal of the two
