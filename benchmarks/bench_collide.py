@@ -136,8 +136,8 @@ def speed(shared: bool) -> str:
     cases = [
         ("capture_like 150k vs its copy 0.1 size beyond touching", s,
          moved(s, (touching_length(s, DIAGONAL) + 0.1 * size) * DIAGONAL)),
-        ("capture_like 150k vs its copy moved 1/3 of its surfaces along x (contact over a region)", s,
-         moved(s, [inner / 3, 0, 0])),
+        ("capture_like 150k vs its copy moved 1/3 of its surfaces' extent along the diagonal (surfaces cross)", s,
+         moved(s, inner / 3 * DIAGONAL)),
         ("capture_like 150k vs its copy moved 2% of its size (superimposed: worst case)", s,
          moved(s, [0.02 * size, 0, 0])),
     ]
