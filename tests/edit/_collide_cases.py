@@ -1,10 +1,11 @@
 """Constructions with known collision answers, and an independent reference margin (shared by
 tests/edit/test_collide.py and benchmarks/bench_collide.py).
 
-The reference never builds a hull nor solves an LP: it maximises the exact gap along unit directions,
-``g(d) = min_{y in B} d.y - max_{x in A} d.x`` with each side's support ``max_i (mu_i . d + k sqrt(d^T Sigma_i d))``
-(Sigma from ``Splats.covariances``), by brute force over a dense Fibonacci set of directions followed by
-Nelder-Mead from the best ones. That maximum is the margin by definition.
+The reference never builds a hull nor solves an LP (it shares only the library's lattice of directions): it
+maximises the exact gap along unit directions, ``g(d) = min_{y in B} d.y - max_{x in A} d.x``, with each
+side's support ``max_i (mu_i . d + k sqrt(d^T Sigma_i d))`` (Sigma from ``Splats.covariances``), by brute
+force over a dense Fibonacci set of directions followed by Nelder-Mead from the best ones. That maximum is
+the margin by definition.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import torch
 from scipy.optimize import minimize
 
 from splatfield import Splats
+from splatfield.edit.collide import fibonacci_sphere
 from splatfield.geometry import rotmat_to_quat
 
 OPAQUE = 4.0  # opacity logit of the constructed splats (opacity 0.98)
@@ -58,11 +60,7 @@ def box_shell(n_side: int = 15, half: float = 1.0, sigma: float = 0.03, thicknes
 
 def ball_shell(n: int = 1500, radius: float = 1.0, sigma: float = 0.03, centre=(0.0, 0.0, 0.0)) -> Splats:
     """n isotropic splats on a sphere (a Fibonacci lattice)."""
-    i = np.arange(n) + 0.5
-    z = 1 - 2 * i / n
-    phi = math.pi * (1 + math.sqrt(5)) * i
-    r = np.sqrt(1 - z * z)
-    pts = np.stack([r * np.cos(phi), r * np.sin(phi), z], 1) * radius + np.asarray(centre)
+    pts = fibonacci_sphere(n) * radius + np.asarray(centre)
     return Splats.from_numpy(means=pts, quats=np.tile([1.0, 0, 0, 0], (n, 1)),
                              log_scales=np.full((n, 3), math.log(sigma)), opacity_logits=np.full(n, OPAQUE),
                              sh=np.zeros((n, 1, 3)))
@@ -70,14 +68,6 @@ def ball_shell(n: int = 1500, radius: float = 1.0, sigma: float = 0.03, centre=(
 
 def moved(s: Splats, offset) -> Splats:
     return s.replace(means=s.means + torch.as_tensor(offset, dtype=s.dtype))
-
-
-def fibonacci(m: int) -> np.ndarray:
-    i = np.arange(m) + 0.5
-    z = 1 - 2 * i / m
-    phi = math.pi * (1 + math.sqrt(5)) * i
-    r = np.sqrt(1 - z * z)
-    return np.stack([r * np.cos(phi), r * np.sin(phi), z], 1)
 
 
 def _support(s: Splats, k: float, min_opacity: float):
@@ -106,7 +96,7 @@ def reference_margin(a: Splats, b: Splats, k: float = 2.0, min_opacity: float = 
     def gap(dirs: np.ndarray) -> np.ndarray:
         return -hb(-dirs) - ha(dirs)
 
-    dirs = fibonacci(n_dirs)
+    dirs = fibonacci_sphere(n_dirs)
     values = gap(dirs)
     best = float(values.max())
     for d in dirs[np.argsort(-values)[:starts]]:
@@ -139,7 +129,7 @@ def touching_length(s: Splats, u: np.ndarray, k: float = 2.0, min_opacity: float
         along = dirs @ u
         return np.where(along > 1e-3, (h(dirs) + h(-dirs)) / np.maximum(along, 1e-3), np.inf)
 
-    dirs = fibonacci(n_dirs)
+    dirs = fibonacci_sphere(n_dirs)
     d = dirs[int(np.argmin(ratio(dirs)))]
 
     def at(x: np.ndarray) -> float:
