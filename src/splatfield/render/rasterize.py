@@ -32,6 +32,53 @@ def _np(t: Tensor, dtype: type = np.float64) -> np.ndarray:
     return np.ascontiguousarray(t.detach().numpy(), dtype=dtype)
 
 
+@dataclass(frozen=True)
+class TileBins:
+    """The rasteriser's per-view setup: Gaussians packed front to back and listed per 16x16 tile.
+
+    Every kernel that walks a pixel's Gaussians (the forward and backward passes, visibility, label
+    contributions) starts from this, so all of them make the same culling, ordering and alpha decisions.
+
+    Attributes:
+        order: (M,) input row of each rank (visible Gaussians sorted front to back by depth).
+        packed: (M, PACK) per-rank rows (see ``_kernels``); rects: (M, 4) int32 pixel boxes.
+        offsets: (n_tiles + 1,) start of each tile's list in ``ids``; ids: (n_isect,) int32 ranks, ascending
+            within a tile; starts: (M + 1,) start of each rank's run in the Gaussian-major intersection order.
+        width, height: image size.
+    """
+
+    order: np.ndarray
+    packed: np.ndarray
+    rects: np.ndarray
+    offsets: np.ndarray
+    ids: np.ndarray
+    starts: np.ndarray
+    width: int
+    height: int
+
+    @property
+    def n_tiles(self) -> int:
+        return len(self.offsets) - 1
+
+    @property
+    def stride(self) -> int:
+        """The scattered tile visiting step of the parallel kernels (:func:`~._kernels.tile_stride`)."""
+        return K.tile_stride(self.n_tiles)
+
+
+def bin_gaussians(means2d: np.ndarray, conics: np.ndarray, opacities: np.ndarray, colors: np.ndarray,
+                  depths: np.ndarray, radii: np.ndarray, width: int, height: int) -> TileBins:
+    """Sort the visible Gaussians (``radii > 0``) front to back, pack them and bin them into tiles.
+
+    Args: float64 arrays (M, 2), (M, 3), (M,), (M, 3), (M,) and int32 radii (M,), as :class:`~.projection.Projected`.
+    """
+    visible = np.flatnonzero(radii > 0)
+    order = visible[np.argsort(depths[visible], kind="stable")]
+    packed, rects = K.setup_gaussians(means2d, conics, opacities, colors, depths, radii, order, width, height)
+    offsets, ids, starts = K.bin_tiles(rects, width, height)
+    return TileBins(order, packed, rects, offsets, ids, starts, width, height)
+
+
 BACKWARD_MAX_ROWS = 1 << 20
 """Gradient rows (one per tile-Gaussian intersection, ``N_GRAD`` float64 = 80 bytes each) that one
 backward pass may hold: 80 MiB. Scenes with more intersections take several passes."""
@@ -128,15 +175,12 @@ def _rasterize_backward(kernel_inputs: tuple, starts: np.ndarray, order: np.ndar
 class _RasterizeCPU(torch.autograd.Function):
     @staticmethod
     def forward(ctx, means2d, conics, opacities, colors, depths, background, radii, width, height):
-        visible = np.flatnonzero(_np(radii, np.int32) > 0)
-        order = visible[np.argsort(_np(depths)[visible], kind="stable")]
-        packed, rects = K.setup_gaussians(
-            _np(means2d), _np(conics), _np(opacities), _np(colors), _np(depths), _np(radii, np.int32), order,
-            width, height,
-        )
+        bins = bin_gaussians(_np(means2d), _np(conics), _np(opacities), _np(colors), _np(depths),
+                             _np(radii, np.int32), width, height)
+        order, packed, rects, offsets, ids, starts = (bins.order, bins.packed, bins.rects, bins.offsets, bins.ids,
+                                                      bins.starts)
         bg = _np(background)
-        offsets, ids, starts = K.bin_tiles(rects, width, height)
-        stride = K.tile_stride(len(offsets) - 1)
+        stride = bins.stride
         rgb, depth, t_final, n_last, tile_blends = K.rasterize_forward(
             packed, rects, offsets, ids, width, height, bg, stride
         )

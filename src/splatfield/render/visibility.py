@@ -18,21 +18,16 @@ from ..camera import Camera
 from ..splats import Splats
 from . import _kernels as K
 from .projection import project_gaussians
+from .rasterize import TileBins, bin_gaussians
 
 
-def _setup(splats: Splats, camera: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The renderer's per-Gaussian setup: (order, packed, rects), rank order = front to back."""
+def bin_view(splats: Splats, camera: Camera) -> TileBins:
+    """The renderer's setup of one view (projection, culling, front-to-back order, tile lists); colours 0."""
     with torch.no_grad():
         proj = project_gaussians(splats.detach().to("cpu"), camera, sh_degree=0)
-    radii = proj.radii.numpy()
-    depths = proj.depths.numpy()
-    visible = np.flatnonzero(radii > 0)
-    order = visible[np.argsort(depths[visible], kind="stable")]
-    packed, rects = K.setup_gaussians(
-        proj.means2d.numpy(), proj.conics.numpy(), proj.opacities.numpy(), np.zeros((len(radii), 3)), depths,
-        radii, order, camera.width, camera.height,
-    )
-    return order, packed, rects
+    return bin_gaussians(proj.means2d.numpy(), proj.conics.numpy(), proj.opacities.numpy(),
+                         np.zeros((len(proj.radii), 3)), proj.depths.numpy(), proj.radii.numpy(), camera.width,
+                         camera.height)
 
 
 @njit(parallel=True, cache=True)
@@ -73,7 +68,8 @@ def footprint_hits(splats: Splats, camera: Camera, pixels: Tensor | np.ndarray) 
     mask = np.ascontiguousarray(pixels.cpu().numpy() if isinstance(pixels, Tensor) else pixels, dtype=np.bool_)
     if mask.shape != (camera.height, camera.width):
         raise ValueError(f"pixel mask has shape {mask.shape}, expected ({camera.height}, {camera.width})")
-    order, packed, rects = _setup(splats, camera)
+    bins = bin_view(splats, camera)
+    order, packed, rects = bins.order, bins.packed, bins.rects
     row_prefix = np.zeros((mask.shape[0], mask.shape[1] + 1), np.int64)
     np.cumsum(mask, axis=1, out=row_prefix[:, 1:])
     hits = np.zeros(len(splats), np.bool_)
@@ -139,9 +135,9 @@ def centre_transmittance(splats: Splats, camera: Camera) -> Tensor:
     1 for a Gaussian nothing covers there, near 0 behind an opaque surface, 0 where compositing stopped
     before it (T < 1e-4) and for Gaussians the view culls or whose centre falls outside the image.
     """
-    order, packed, rects = _setup(splats, camera)
+    bins = bin_view(splats, camera)
+    order, packed, rects, offsets, ids = bins.order, bins.packed, bins.rects, bins.offsets, bins.ids
     w, h = camera.width, camera.height
-    offsets, ids, _ = K.bin_tiles(rects, w, h)
     px = np.floor(packed[:, K.P_MX])
     py = np.floor(packed[:, K.P_MY])
     inside = (px >= 0) & (px < w) & (py >= 0) & (py < h)
