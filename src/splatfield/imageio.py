@@ -68,3 +68,34 @@ def error_map(a: torch.Tensor, b: torch.Tensor, max_error: float = 0.25) -> np.n
     # a perceptually ordered black-red-yellow-white ramp
     rgb = np.stack([np.clip(3 * err, 0, 1), np.clip(3 * err - 1, 0, 1), np.clip(3 * err - 2, 0, 1)], -1)
     return to_uint8(rgb)
+
+
+def save_label_image(labels: torch.Tensor | np.ndarray, path: str | os.PathLike) -> None:
+    """Save an (H, W) integer label image as a PNG of the label values, atomically: 8-bit grey when every value
+    fits in 0..255, else 16-bit; negative values (background, unknown) are stored as 0."""
+    lab = np.asarray(labels.cpu().numpy() if isinstance(labels, torch.Tensor) else labels)
+    if lab.ndim != 2 or not np.issubdtype(lab.dtype, np.integer):
+        raise ValueError(f"a label image is (H, W) integers, got {lab.dtype} {lab.shape}")
+    lab = np.maximum(lab.astype(np.int64), 0)
+    if lab.size and lab.max() > 65535:
+        raise ValueError(f"label {int(lab.max())} does not fit a 16-bit PNG (0..65535)")
+    image = Image.fromarray(lab.astype(np.uint8)) if not lab.size or lab.max() < 256 else \
+        Image.fromarray(lab.astype(np.uint16))
+    with atomic_write(path, "wb") as f:
+        image.save(f, format="PNG")
+
+
+def read_label_image(path: str | os.PathLike) -> np.ndarray:
+    """Read a label image (a segmentation mask) as (H, W) int64 label values.
+
+    Grey (8 / 16 / 32-bit), bilevel and palette PNGs give their stored values (a palette image's indices). A
+    colour image whose channels are equal gives its grey value; any other colour image gives each colour its
+    24-bit value r * 65536 + g * 256 + b, the same in every image (black stays 0). Alpha is ignored.
+    """
+    with Image.open(path) as im:
+        if im.mode in ("1", "L", "P", "I", "I;16", "I;16B", "I;16L", "I;16N"):
+            return np.asarray(im).astype(np.int64)
+        rgb = np.asarray(im.convert("RGB")).astype(np.int64)
+    if (rgb[..., 0] == rgb[..., 1]).all() and (rgb[..., 1] == rgb[..., 2]).all():
+        return rgb[..., 0]
+    return (rgb[..., 0] << 16) | (rgb[..., 1] << 8) | rgb[..., 2]

@@ -99,6 +99,10 @@ def render(
     cameras: CamerasOption = None,
     background: Annotated[str, typer.Option(help="Background colour r,g,b in [0,1].")] = "0,0,0",
     antialiased: Annotated[bool, typer.Option(help="Mip-Splatting style antialiasing.")] = False,
+    labels: Annotated[bool, typer.Option(
+        "--labels", help="Also write each view's label image (labels/<image name>.png, the values of the scene's "
+        "'label' column, background 0: usable as `segment --masks`), overlay_NNN.png (the labels' colours over "
+        "the render) and labels_sheet.png.")] = False,
     spz_frame: SpzFrameOption = SpzFrame.rdf,
 ) -> None:
     """Render a scene to PNGs, with the cameras used (cameras.json) and a contact sheet.
@@ -109,11 +113,20 @@ def render(
 
     bg = _background(background)
     splats = _load(file, spz_frame)
+    if labels and "label" not in splats.extras:
+        raise typer.BadParameter(f"--labels needs a scene with a 'label' column; {file} has "
+                                 f"{', '.join(sorted(splats.extras)) or 'no extra columns'} (see `splatfield segment`)")
     cams = _cameras(splats, cameras, views, width, height)
     with _progress() as progress:
         task = progress.add_task("rendering", total=len(cams))
         render_views(splats, cams, out, bg, antialiased, on_view=lambda _: progress.advance(task))
-    console.print(f"wrote {len(cams)} views, cameras.json and contact_sheet.png to {out}")
+        if labels:
+            from ..segment.label_views import write_label_views
+
+            task = progress.add_task("labels", total=len(cams))
+            write_label_views(splats, cams, out, bg, on_view=lambda _: progress.advance(task))
+    extra = ", labels/, overlay_*.png and labels_sheet.png" if labels else " and contact_sheet.png"
+    console.print(f"wrote {len(cams)} views, cameras.json{', contact_sheet.png' if labels else ''}{extra} to {out}")
 
 
 @app.command()

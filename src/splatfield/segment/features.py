@@ -31,6 +31,10 @@ def cluster_features(features: Tensor, positions: Tensor | None = None, position
     f = standardise(features)
     if positions is None or position_weight == 0:
         return f
+    return torch.cat([f, normalise_positions(positions) * position_weight * math.sqrt(f.shape[1])], -1)
+
+
+def normalise_positions(positions: Tensor) -> Tensor:
+    """(N, 3) -> float64 centred and divided by one overall scale: total variance 1, the shape kept."""
     p = positions.double() - positions.double().mean(0)
-    p = p / p.pow(2).sum(1).mean().sqrt().clamp_min(1e-12)  # total variance 1
-    return torch.cat([f, p * position_weight * math.sqrt(f.shape[1])], -1)
+    return p / p.pow(2).sum(1).mean().sqrt().clamp_min(1e-12)

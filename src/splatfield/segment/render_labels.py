@@ -20,8 +20,7 @@ from ..camera import Camera
 from ..render import _kernels as K
 from ..render.visibility import bin_view
 from ..splats import Splats
-
-UNKNOWN = -1
+from .lift import UNKNOWN
 
 
 @njit(parallel=True, cache=True)

@@ -17,8 +17,8 @@ Definitions in brief:
   W2 the exact Wasserstein-2 distance between the fields (``field.sample``) of consecutive Gaussians, by
   default in the normalised frame (shape, orientation, colour, opacity), colour and opacity in the ground
   cost with weight ``lam``.
-* Clustering: k-means (k-means++ init) on standardised features, optionally with position; adjusted Rand
-  index against known groups.
+* Clustering: k-means (k-means++ init) on standardised features, optionally with position
+  (:func:`splatfield.segment.cluster.cluster_labels`); adjusted Rand index against known groups.
 * Uniqueness: distance between the embeddings of a Gaussian and of re-parameterisations of it (same
   covariance, same colour), relative to the median distance between different Gaussians.
 """
@@ -37,7 +37,8 @@ from ..camera import Camera
 from ..edit import scale, translate
 from ..errors import SplatfieldError
 from ..geometry import quat_to_rotmat, rotmat_to_quat, slerp
-from ..segment import adjusted_rand_index, cluster_features, kmeans
+from ..segment import adjusted_rand_index
+from ..segment.cluster import LOGIT_CLAMP, cluster_labels, theta_features
 from ..splats import Splats
 from .codec import Latents, VAECodec
 
@@ -46,7 +47,6 @@ StageProgress = Callable[[str, int, int], None]
 
 DEFAULT_SIGMAS = (0.0, 0.05, 0.1, 0.2, 0.3, 0.5)
 THETA_METHODS = ("theta", "theta_linear")
-LOGIT_CLAMP = 20.0  # opacity logits of +-inf (opacity exactly 1 / 0) are clamped here where arithmetic needs finite
 PSNR_CAP_DB = 100.0  # as splatfield.compare: identical renders would give +inf
 
 
@@ -392,18 +392,6 @@ def morph_strip(
 
 
 # ============================================================================================ clustering
-def theta_features(splats: Splats, hemisphere: bool = True) -> Tensor:
-    """(N, 8 + 3K) raw parameters without position: quaternion (normalised), log-scales, opacity logit
-    (clamped to +-20), SH flattened. ``hemisphere`` flips quaternions to w >= 0 (q and -q are one rotation;
-    the only canonicalisation applied: scales are not sorted)."""
-    q = torch.nn.functional.normalize(splats.quats.double(), dim=-1)
-    if hemisphere:
-        q = torch.where(q[:, :1] < 0, -q, q)
-    return torch.cat([q, splats.log_scales.double(),
-                      splats.opacity_logits.double().clamp(-LOGIT_CLAMP, LOGIT_CLAMP)[:, None],
-                      splats.sh.double().reshape(len(splats), -1)], -1)
-
-
 def cluster_study(
     splats: Splats,
     truth: Tensor,
@@ -429,7 +417,7 @@ def cluster_study(
     for name, f in feats.items():
         out["ari"][name], out["labels"][name] = {}, {}
         for key, pos in (("features", None), ("features+position", splats.means)):
-            labels = kmeans(cluster_features(f, pos, position_weight), k, seed).labels
+            labels = cluster_labels(f, k, seed, pos, position_weight)
             out["ari"][name][key] = adjusted_rand_index(labels, truth)
             out["labels"][name][key] = labels
     return out
