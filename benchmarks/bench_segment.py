@@ -34,6 +34,7 @@ Times are wall times on a shared 2-core machine: upper bounds.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import time
@@ -199,6 +200,64 @@ def evaluation_cases(width: int, height: int) -> list[Case]:
             for names in EVALUATION]
 
 
+# ----------------------------------------------------------------------------------------------- refinement
+def floor_scene(seed: int = 0, size: float = 0.15, spacing: float = 0.18) -> sf.Splats:
+    """A floor (the plane y = 0) of large flat splats on a jittered grid over [-1, 1]^2 in x, z."""
+    rng = np.random.default_rng(seed)
+    g = np.arange(-1.0, 1.0 + 1e-9, spacing)
+    x, z = (a.ravel() for a in np.meshgrid(g, g))
+    n = len(x)
+    jitter = rng.uniform(-0.4, 0.4, (2, n)) * spacing
+    means = np.stack([x + jitter[0], np.zeros(n), z + jitter[1]], 1)
+    angle = rng.uniform(0, math.pi, n)  # a turn about the normal (y)
+    quats = np.stack([np.cos(angle / 2), np.zeros(n), np.sin(angle / 2), np.zeros(n)], 1)
+    spread = size * rng.uniform(0.7, 1.4, (2, n))
+    log_scales = np.log(np.stack([spread[0], np.full(n, 0.002), spread[1]], 1))
+    sh = (rng.uniform(0.2, 0.8, (n, 1, 3)) - 0.5) / sf.sh.C0
+    return sf.Splats.from_numpy(means=means, quats=quats, log_scales=log_scales, opacity_logits=np.full(n, 2.0),
+                                sh=sh)
+
+
+def floor_truth(scene: sf.Splats, camera: sf.Camera, split_x: float = 0.0) -> np.ndarray:
+    """The geometric truth of a floor split at x = split_x: per pixel, 1 where its ray meets the floor at x < split_x,
+    2 beyond, 0 where the render's alpha is below 1/2 (no floor there)."""
+    h, w = camera.height, camera.width
+    v, u = np.mgrid[0:h, 0:w] + 0.5
+    d_cam = np.stack([(u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy, np.ones_like(u)], -1)
+    d = d_cam @ camera.rotation  # R^T applied to each row vector
+    o = camera.center
+    t = -o[1] / np.where(np.abs(d[..., 1]) > 1e-12, d[..., 1], 1e-12)
+    x = o[0] + t * d[..., 0]
+    with torch.no_grad():
+        alpha = render(scene, camera).alpha.numpy()
+    return np.where(alpha < 0.5, 0, np.where(x < split_x, 1, 2))
+
+
+def refinement_rows(width: int, height: int) -> list[str]:
+    """The floor split at x = 0.05 (off the splats' grid lines): splats straddle the boundary, so a whole-splat label
+    cannot follow it; mIoU of the held-out label images against the geometric truth, with and without refinement."""
+    rows = ["| scene | setting | splats after | mIoU (4 held-out views) | lift time (s) |", "|---|---|---:|---:|---:|"]
+    for seed in (1, 2):
+        scene = floor_scene(seed)
+        lifting = orbit_cameras(scene, LIFT_VIEWS, width, height, elevation_degrees=45.0)
+        held = orbit_cameras(scene, HELD_OUT_VIEWS, width, height, elevation_degrees=60.0,
+                             azimuth_degrees=180.0 / LIFT_VIEWS)
+        masks = degraded_maps([floor_truth(scene, c, 0.05) for c in lifting], 2, seed)
+        truth = [torch.from_numpy(np.where(floor_truth(scene, c, 0.05) == 0, -1, floor_truth(scene, c, 0.05)))
+                 for c in held]
+        for label, options in (("refine off", {}), ("refine, share 0.25", {"refine": True, "boundary_share": 0.25}),
+                               ("refine, share 0.35", {"refine": True, "boundary_share": 0.35}),
+                               ("refine, share 0.45", {"refine": True, "boundary_share": 0.45})):
+            start = time.perf_counter()
+            result = lift(scene, lifting, masks, **options)
+            seconds = time.perf_counter() - start
+            pred = [render_labels(result.splats, c) for c in held]
+            rows.append(f"| floor (seed {seed}, {len(scene):,} splats) | {label} | {len(result.splats):,} | "
+                        f"{mean_iou(pred, truth, (1, 2)):.4f} | {seconds:.1f} |")
+            print(rows[-1], flush=True)
+    return rows
+
+
 # ----------------------------------------------------------------------------------------------- tables
 def lift_rows(cases: Sequence[Case], settings: Sequence[tuple[str, dict]]) -> list[str]:
     rows = ["| composite | splats | setting | weighted accuracy | mIoU (4 held-out views) | unknown | split | "
@@ -268,6 +327,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--speed", action="store_true")
     parser.add_argument("--cluster", action="store_true")
     parser.add_argument("--sweep", action="store_true", help="parameter sweeps on the tuning validation seeds")
+    parser.add_argument("--refinement", action="store_true", help="boundary refinement on a floor split in two")
     parser.add_argument("--width", type=int, default=640)
     parser.add_argument("--height", type=int, default=480)
     parser.add_argument("--figure", type=Path, default=None, help="write segment_overlay.png here")
@@ -275,6 +335,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     settings = [("defaults", {}), ("refine=True", {"refine": True})]
     if args.sweep:
         sweep(args.width, args.height)
+    if args.refinement:
+        print("\n".join(refinement_rows(args.width, args.height)))
     if args.validation:
         cases = validation_cases(args.width, args.height, tuning=False)
         print("\n".join(lift_rows(cases, settings)))

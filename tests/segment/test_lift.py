@@ -145,3 +145,20 @@ def test_labels_survive_ply_and_edit_keep(two_blobs, tmp_path):
     assert len(kept) == int((labelled.extras["label"] == 1).sum()) > 0
     assert bool((kept.extras["label"] == 1).all())
     assert kept.extras["tag"].tolist() == labelled.extras["tag"][labelled.extras["label"] == 1].tolist()
+
+
+@pytest.mark.parametrize("action", [
+    ("translate", "0.1,0,0"), ("rotate", "0,30,0"), ("scale", "2"), ("crop-box", "-1,-1,-1,0,1,1"),
+    ("crop-sphere", "0.6,0,0,0.3"), ("delete-box", "-1,-1,-1,0,1,1"), ("keep", "label==2 or x < 0"),
+    ("delete", "label_confidence < 0.9"), ("filter-nan", None), ("sh-degree", "0"), ("remove-floaters", None),
+    ("morton", None),
+])
+def test_labels_survive_every_edit_operation(two_blobs, action):
+    s, _, cams, maps = two_blobs
+    tag = torch.arange(len(s), dtype=torch.int32)
+    labelled = lift(s.with_extras(tag=tag), cams, maps).splats
+    out = apply_actions(labelled, [action])
+    assert 0 < len(out) and set(out.extras) == {"tag", "label", "label_confidence"}
+    rows = out.extras["tag"].long()
+    assert torch.equal(out.extras["label"], labelled.extras["label"][rows])
+    assert torch.equal(out.extras["label_confidence"], labelled.extras["label_confidence"][rows])

@@ -263,10 +263,10 @@ class LabelContributions:
         views: (N, L) int32 number of views in which the label took the largest share of the Gaussian's
             weight in that view (SAGD's multi-view votes).
         seen: (N,) int32 number of views in which the Gaussian got any weight from a labelled pixel.
-        boundary: (N, 6) float64 or None: for boundary refinement, the sum over views of d d^T (xx, yy, zz,
-            xy, xz, yz) with d the world-space vector, at the Gaussian's depth, between the weighted centre of
-            its pixels of its view's main label and that of its other pixels, weighted by the smaller of the two
-            weights; zero for Gaussians never split between labels.
+        offsets: (N, L, 3) float64 or None: for boundary refinement, the sum over views and over each label's
+            pixels of alpha x T times the pixel's offset from the Gaussian's projected centre, as a world-space
+            vector at the Gaussian's depth; ``offsets[:, l] / weights[:, l, None]`` is where label l lies
+            relative to the Gaussian's centre.
     """
 
     labels: np.ndarray
@@ -274,7 +274,7 @@ class LabelContributions:
     pixels: Tensor
     views: Tensor
     seen: Tensor
-    boundary: Tensor | None = None
+    offsets: Tensor | None = None
 
     @property
     def total(self) -> Tensor:
@@ -287,30 +287,20 @@ class LabelContributions:
         return i if i < len(self.labels) and self.labels[i] == label else None
 
 
-def _boundary_tensor(sums: np.ndarray, bins: TileBins, camera: Camera, means: np.ndarray) -> np.ndarray:
-    """(N, 6) this view's d d^T terms (see :attr:`LabelContributions.boundary`)."""
-    w = sums[..., COL_WEIGHT]
-    main = w.argmax(1)
-    rows = np.arange(len(w))
-    w_main = w[rows, main]
-    w_rest = w.sum(1) - w_main
-    split = np.flatnonzero((w_rest > 0) & (w_main > 0))
-    out = np.zeros((len(w), 6))
-    if len(split) == 0:
-        return out
-    s = sums[split]
-    m = main[split]
-    main_xy = s[np.arange(len(split)), m, COL_X:COL_Y + 1] / w_main[split, None]
-    rest_xy = (s[..., COL_X:COL_Y + 1].sum(1) - s[np.arange(len(split)), m, COL_X:COL_Y + 1]) / w_rest[split, None]
-    du = rest_xy - main_xy  # pixels
-    # a pixel offset at view depth z is the camera-frame offset (du_x z / fx, du_y z / fy, 0)
-    cam = (means[split] @ camera.rotation.T) + camera.translation
-    z = cam[:, 2]
-    d_cam = np.stack([du[:, 0] * z / camera.fx, du[:, 1] * z / camera.fy, np.zeros_like(z)], 1)
-    d = d_cam @ camera.rotation  # R^T applied to row vectors
-    weight = np.minimum(w_main[split], w_rest[split])[:, None]
-    out[split] = weight * np.stack([d[:, 0] ** 2, d[:, 1] ** 2, d[:, 2] ** 2, d[:, 0] * d[:, 1], d[:, 0] * d[:, 2],
-                                    d[:, 1] * d[:, 2]], 1)
+def _view_offsets(sums: np.ndarray, bins: TileBins, camera: Camera) -> np.ndarray:
+    """(N, L, 3) this view's term of :attr:`LabelContributions.offsets`: per Gaussian and label, the sum over
+    the label's pixels of alpha T times the pixel's offset from the projected centre, taken into the world at the
+    Gaussian's depth (a pixel offset (du, dv) at view depth z is the camera-frame vector (du z / fx, dv z / fy, 0))."""
+    n, n_labels = sums.shape[:2]
+    out = np.zeros((n, n_labels, 3))
+    rows = bins.order
+    s = sums[rows]
+    centre = bins.packed[:, [K.P_MX, K.P_MY]]
+    z = bins.packed[:, K.P_Z]
+    du = s[..., COL_X] - s[..., COL_WEIGHT] * centre[:, None, 0]
+    dv = s[..., COL_Y] - s[..., COL_WEIGHT] * centre[:, None, 1]
+    d_cam = np.stack([du * (z / camera.fx)[:, None], dv * (z / camera.fy)[:, None], np.zeros_like(du)], -1)
+    out[rows] = d_cam @ camera.rotation  # R^T applied to row vectors
     return out
 
 
@@ -330,8 +320,8 @@ def contributions(
         label_maps: one (H, W) integer image per camera (None: the view is not labelled); resized with
             nearest-neighbour sampling when not at the camera's size.
         ignore: label value of pixels that vote for nothing (e.g. 255 for "unsure"), or None.
-        boundary: also gather the boundary directions that :func:`~splatfield.segment.lift.refine_boundaries`
-            needs.
+        boundary: also gather the ``offsets`` that :func:`~splatfield.segment.lift.refine_boundaries` needs
+            ((N, L, 3) float64 more memory).
         on_view: called with each view's index once it is done (progress).
     """
     if len(cameras) != len(label_maps):
@@ -344,9 +334,8 @@ def contributions(
     pixels = np.zeros((n, n_labels), np.int64)
     views = np.zeros((n, n_labels), np.int32)
     seen = np.zeros(n, np.int32)
-    bound = np.zeros((n, 6)) if boundary else None
+    offsets = np.zeros((n, n_labels, 3)) if boundary else None
     cpu = splats.detach().to("cpu")
-    means = cpu.means.double().numpy()
     for i, (camera, m) in enumerate(zip(cameras, maps, strict=True)):
         if m is not None and n_labels:
             dense = np.searchsorted(labels, m)
@@ -360,13 +349,13 @@ def contributions(
             hit = np.flatnonzero(w.sum(1) > 0)
             seen[hit] += 1
             views[hit, w[hit].argmax(1)] += 1
-            if bound is not None:
-                bound += _boundary_tensor(sums, bins, camera, means)
+            if offsets is not None:
+                offsets += _view_offsets(sums, bins, camera)
         if on_view is not None:
             on_view(i)
     device = splats.device
     return LabelContributions(
         labels.astype(np.int64), torch.from_numpy(weights).to(device), torch.from_numpy(pixels).to(device),
         torch.from_numpy(views).to(device), torch.from_numpy(seen).to(device),
-        None if bound is None else torch.from_numpy(bound).to(device),
+        None if offsets is None else torch.from_numpy(offsets).to(device),
     )

@@ -36,9 +36,6 @@ DEFAULT_KNN = 16
 DEFAULT_KNN_MAJORITY = 0.75
 DEFAULT_BOUNDARY_SHARE = 0.25
 
-_HALF_OFFSET = math.sqrt(2.0 / math.pi)  # centroid of a unit normal's half, in standard deviations
-_HALF_SCALE = math.sqrt(1.0 - 2.0 / math.pi)  # standard deviation of that half
-_HALF_MASS = 0.5 / _HALF_SCALE  # opacity factor that gives each half's Gaussian half the parent's integral
 
 
 @dataclass(frozen=True)
@@ -154,51 +151,74 @@ def boundary_splats(votes: LabelContributions, share: float = DEFAULT_BOUNDARY_S
     return (total > 0) & (second >= share * total)
 
 
+def _truncated_moments(tau: Tensor) -> tuple[Tensor, ...]:
+    """Mass, mean and standard deviation of the two parts of N(0, 1) cut at ``tau``: (x < tau) and (x > tau)."""
+    normal = torch.distributions.Normal(torch.zeros((), dtype=tau.dtype), torch.ones((), dtype=tau.dtype))
+    pdf, cdf = normal.log_prob(tau).exp(), normal.cdf(tau)
+    lo_mass, hi_mass = cdf, 1 - cdf
+    lo_mean, hi_mean = -pdf / lo_mass, pdf / hi_mass
+    lo_var = 1 - tau * pdf / lo_mass - lo_mean ** 2
+    hi_var = 1 + tau * pdf / hi_mass - hi_mean ** 2
+    return lo_mass, lo_mean, lo_var.clamp_min(1e-12).sqrt(), hi_mass, hi_mean, hi_var.clamp_min(1e-12).sqrt()
+
+
 def refine_boundaries(splats: Splats, votes: LabelContributions,
                       share: float = DEFAULT_BOUNDARY_SHARE) -> tuple[Splats, Tensor]:
     """Split each boundary splat (:func:`boundary_splats`) in two along the boundary (SAGD's decomposition).
 
-    The split axis is the splat's local axis along which it reaches furthest across the label boundaries its
-    views saw: argmax_j s_j^2 a_j^T M a_j, with M the summed d d^T of ``votes.boundary`` (its longest axis when
-    no view gave a direction). The two halves are the halves of the Gaussian on either side of its centre,
-    moment matched: centres at +-sqrt(2/pi) s_j along a_j and standard deviation sqrt(1 - 2/pi) s_j along it,
-    and opacity times 1 / (2 sqrt(1 - 2/pi)) ~ 0.83 so that each carries half the parent's integral (renders stay
-    within ~45 dB PSNR of the original's on the validation composites, 4 dB closer than with the parent's
-    opacity); colour and extras are the parent's.
+    For a boundary splat with top labels A and B (votes w_A >= w_B): D = (where B's pixels lie) - (where A's lie),
+    from ``votes.offsets`` (world space, at the splat's depth). The split axis is the splat's local axis a_j
+    that reaches furthest along D (argmax_j |a_j . D| s_j), oriented towards B, and the cut is where the
+    splat's mass divides as its votes do: at t = Phi^-1(w_A / (w_A + w_B)) s_j along it. Each part becomes the
+    Gaussian with the part's mean and standard deviation along a_j (truncated-normal moments; the other axes
+    unchanged) and the opacity that keeps the part's integral (opacity x mass x s_j / s_part, at most 0.999);
+    colour and extras are the parent's.
 
     Returns:
-        the splats, each boundary splat replaced by its first half and the second halves appended at the end,
+        the splats, each boundary splat replaced by its A-side part and the B-side parts appended at the end,
         and (N',) int64 the index of each output splat's original.
     """
-    if votes.boundary is None:
+    if votes.offsets is None:
         raise ValueError("refine_boundaries needs votes gathered with contributions(..., boundary=True)")
     split = boundary_splats(votes, share).to(splats.device)
     idx = torch.nonzero(split).flatten()
     parent = torch.cat([torch.arange(len(splats), device=splats.device), idx])
     if len(idx) == 0:
         return splats, parent.cpu()
-    m6 = votes.boundary.to(splats.device, torch.float64)[idx]
-    m = torch.stack([torch.stack([m6[:, 0], m6[:, 3], m6[:, 4]], -1),
-                     torch.stack([m6[:, 3], m6[:, 1], m6[:, 5]], -1),
-                     torch.stack([m6[:, 4], m6[:, 5], m6[:, 2]], -1)], -2)
+    w = votes.weights.to(splats.device, torch.float64)[idx]
+    top = w.topk(2, dim=1)
+    rows = torch.arange(len(idx), device=splats.device)
+    a_col, b_col = top.indices[:, 0], top.indices[:, 1]
+    offsets = votes.offsets.to(splats.device, torch.float64)[idx]
+    direction = offsets[rows, b_col] / top.values[:, 1:2] - offsets[rows, a_col] / top.values[:, :1]
     sub = splats[idx]
     rot = sub.rotations.double()  # column j: local axis j
     scales = sub.scales.double()
-    reach = torch.einsum("nij,nik,nkj->nj", rot, m, rot) * scales ** 2
+    reach = torch.einsum("nij,ni->nj", rot, direction).abs() * scales
     no_direction = reach.amax(1) <= 0
-    reach[no_direction] = scales[no_direction] ** 2
-    axis = reach.argmax(1)
-    rows = torch.arange(len(idx), device=splats.device)
-    offset = (rot[rows, :, axis] * (_HALF_OFFSET * scales[rows, axis])[:, None]).to(splats.dtype)
-    log_scales = sub.log_scales.clone()
-    log_scales[rows, axis] += math.log(_HALF_SCALE)
-    logits = torch.logit(sub.opacities.double() * _HALF_MASS).to(splats.dtype)
-    means, all_log_scales, all_logits = splats.means.clone(), splats.log_scales.clone(), splats.opacity_logits.clone()
-    means[idx] += offset
-    all_log_scales[idx] = log_scales
-    all_logits[idx] = logits
-    first = splats.replace(means=means, log_scales=all_log_scales, opacity_logits=all_logits)
-    second = sub.replace(means=sub.means - offset, log_scales=log_scales, opacity_logits=logits)
+    reach[no_direction] = scales[no_direction]
+    axis_index = reach.argmax(1)
+    axis = rot[rows, :, axis_index]
+    axis = torch.where(((axis * direction).sum(1) < 0)[:, None], -axis, axis)  # towards B
+    sigma = scales[rows, axis_index]
+    f_a = (top.values[:, 0] / top.values.sum(1)).clamp(0.5, 0.95)
+    tau = torch.special.ndtri(f_a)
+    lo_mass, lo_mean, lo_std, hi_mass, hi_mean, hi_std = _truncated_moments(tau)
+    opacity = sub.opacities.double()
+
+    def part(mass: Tensor, mean: Tensor, std: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        means = sub.means.double() + axis * (mean * sigma)[:, None]
+        log_scales = sub.log_scales.double().clone()
+        log_scales[rows, axis_index] += torch.log(std)
+        logits = torch.logit((opacity * mass / std).clamp(max=0.999))
+        return means.to(splats.dtype), log_scales.to(splats.dtype), logits.to(splats.dtype)
+
+    a_means, a_log_scales, a_logits = part(lo_mass, lo_mean, lo_std)
+    b_means, b_log_scales, b_logits = part(hi_mass, hi_mean, hi_std)
+    means, log_scales, logits = splats.means.clone(), splats.log_scales.clone(), splats.opacity_logits.clone()
+    means[idx], log_scales[idx], logits[idx] = a_means, a_log_scales, a_logits
+    first = splats.replace(means=means, log_scales=log_scales, opacity_logits=logits)
+    second = sub.replace(means=b_means, log_scales=b_log_scales, opacity_logits=b_logits)
     return Splats.concat([first, second]), parent.cpu()
 
 
