@@ -254,7 +254,7 @@ def refinement_rows(width: int, height: int) -> list[str]:
             pred = [render_labels(result.splats, c) for c in held]
             rows.append(f"| floor (seed {seed}, {len(scene):,} splats) | {label} | {len(result.splats):,} | "
                         f"{mean_iou(pred, truth, (1, 2)):.4f} | {seconds:.1f} |")
-            print(rows[-1], flush=True)
+            print(rows[-1], file=sys.stderr, flush=True)
     return rows
 
 
@@ -268,7 +268,7 @@ def lift_rows(cases: Sequence[Case], settings: Sequence[tuple[str, dict]]) -> li
             ok = lambda v, bar: f"**{v:.4f}**" if v >= bar else f"{v:.4f} (below {bar})"  # noqa: E731
             rows.append(f"| {case.name} | {r['splats']:,} | {label} | {ok(r['accuracy'], BAR_ACCURACY)} | "
                         f"{ok(r['miou'], BAR_MIOU)} | {r['unknown']:,} | {r['split']:,} | {r['seconds']:.1f} |")
-            print(rows[-1], flush=True)
+            print(rows[-1], file=sys.stderr, flush=True)
     return rows
 
 
@@ -283,7 +283,7 @@ def cluster_rows(cases: Sequence[Case]) -> list[str]:
             seconds = time.perf_counter() - start
             aris.append(adjusted_rand_index(labels, case.truth))
         rows.append(f"| {case.name} | {case.k} | {aris[0]:.3f} | {aris[1]:.3f} | {aris[2]:.3f} | {seconds:.1f} |")
-        print(rows[-1], flush=True)
+        print(rows[-1], file=sys.stderr, flush=True)
     return rows
 
 
@@ -294,14 +294,13 @@ def speed_rows(width: int, height: int) -> list[str]:
     maps = degraded_maps(truth_maps(scene, parts, cams), 3, seed=3)
     rows = ["| scene | splats | views | setting | lift time (s) | bar |", "|---|---:|---:|---|---:|---|"]
     for label, options in (("defaults", {}), ("refine=True", {"refine": True})):
-        lift(scene, cams[:1], maps[:1], **options)  # compiled kernels loaded, caches warm
-        start = time.perf_counter()
+        start = time.perf_counter()  # the first call of a process also loads the compiled kernels (numba's cache)
         lift(scene, cams, maps, **options)
         seconds = time.perf_counter() - start
         bar = f"<= {BAR_SECONDS:.0f} s: {'met' if seconds <= BAR_SECONDS else 'missed'}" if not options else "-"
         rows.append(f"| biker.compressed.ply | {len(scene):,} | {LIFT_VIEWS} at {width}x{height} | {label} | "
                     f"{seconds:.1f} | {bar} |")
-        print(rows[-1], flush=True)
+        print(rows[-1], file=sys.stderr, flush=True)
     return rows
 
 
@@ -320,38 +319,60 @@ def figure(case: Case, path: Path) -> None:
     save_image(contact_sheet(tiles, names, columns=len(tiles), max_tile_width=cam.width), path)
 
 
+def _load() -> str:
+    return "/".join(f"{v:.1f}" for v in os.getloadavg())
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--validation", action="store_true")
-    parser.add_argument("--evaluation", action="store_true")
-    parser.add_argument("--speed", action="store_true")
-    parser.add_argument("--cluster", action="store_true")
-    parser.add_argument("--sweep", action="store_true", help="parameter sweeps on the tuning validation seeds")
+    parser.add_argument("--validation", action="store_true", help="lifting on generated composites (fresh seeds)")
+    parser.add_argument("--evaluation", action="store_true", help="lifting on composites of the shared scenes")
+    parser.add_argument("--cluster", action="store_true", help="with --validation / --evaluation: clustering ARI")
     parser.add_argument("--refinement", action="store_true", help="boundary refinement on a floor split in two")
+    parser.add_argument("--speed", action="store_true", help="lifting time on biker.compressed.ply")
+    parser.add_argument("--sweep", action="store_true", help="parameter sweeps on the tuning validation seeds")
     parser.add_argument("--width", type=int, default=640)
     parser.add_argument("--height", type=int, default=480)
-    parser.add_argument("--figure", type=Path, default=None, help="write segment_overlay.png here")
+    parser.add_argument("--figure", type=Path, default=None,
+                        help="write the overlay figures here (default with no section flags: docs/segment)")
     args = parser.parse_args(argv)
+    everything = not (args.validation or args.evaluation or args.refinement or args.speed or args.sweep)
+    if everything:
+        args.validation = args.evaluation = args.cluster = args.refinement = args.speed = True
+        args.figure = args.figure or REPO / "docs" / "segment"
+    if args.figure is not None:
+        args.figure.mkdir(parents=True, exist_ok=True)
     settings = [("defaults", {}), ("refine=True", {"refine": True})]
+    print(f"torch threads {torch.get_num_threads()}; load averages (1/5/15 min) at start {_load()}: the machine is "
+          "shared, so times are upper bounds. Views: 12 for lifting, 4 held out, "
+          f"{args.width}x{args.height}.\n")
     if args.sweep:
         sweep(args.width, args.height)
-    if args.refinement:
-        print("\n".join(refinement_rows(args.width, args.height)))
+    sections = []
     if args.validation:
         cases = validation_cases(args.width, args.height, tuning=False)
-        print("\n".join(lift_rows(cases, settings)))
+        sections.append(("Lifting, validation composites (generated; seeds not used for tuning)",
+                         lift_rows(cases, settings)))
         if args.cluster:
-            print("\n".join(cluster_rows(cases)))
+            sections.append(("Clustering ARI, validation composites", cluster_rows(cases)))
         if args.figure is not None:
-            args.figure.mkdir(parents=True, exist_ok=True)
-            figure(cases[1], args.figure / "segment_overlay.png")
+            figure(cases[1], args.figure / "overlay_validation.png")
     if args.evaluation:
         cases = evaluation_cases(args.width, args.height)
-        print("\n".join(lift_rows(cases, settings)))
+        sections.append(("Lifting, evaluation composites (shared scenes, measured once)", lift_rows(cases, settings)))
         if args.cluster:
-            print("\n".join(cluster_rows(cases)))
+            sections.append(("Clustering ARI, evaluation composites", cluster_rows(cases)))
+        if args.figure is not None:
+            figure(cases[0], args.figure / "overlay_evaluation.png")
+    if args.refinement:
+        sections.append(("Boundary refinement: a floor split at x = 0.05 (validation)",
+                         refinement_rows(args.width, args.height)))
     if args.speed:
-        print("\n".join(speed_rows(640, 480)))
+        sections.append(("Speed", speed_rows(640, 480)))
+    for title, rows in sections:
+        print(f"### {title}\n")
+        print("\n".join(rows) + "\n")
+    print(f"load averages at the end {_load()}")
     return 0
 
 
@@ -367,7 +388,7 @@ def sweep(width: int, height: int) -> None:
             runs = [case.evaluate(**options) for case in cases]
             accuracy = " ".join(f"{r['accuracy']:.4f}" for r in runs)
             miou = " ".join(f"{r['miou']:.4f}" for r in runs)
-            print(f"{key}={v}: accuracy {accuracy}; mIoU {miou}", flush=True)
+            print(f"{key}={v}: accuracy {accuracy}; mIoU {miou}", file=sys.stderr, flush=True)
 
 
 if __name__ == "__main__":

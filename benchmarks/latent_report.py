@@ -205,7 +205,9 @@ def markdown(results: dict, out: Path, md: Path | None) -> str:
          + ", ".join(f"`{k}` = `{v}`" for k, v in r["models"].items()) + f". Total time {r['seconds']:.0f} s on "
          f"{r['machine']}.", "",
          "Library: `splatfield.vae.latent_space` (`robustness`, `interpolate`, `smoothness`, `interpolation_study`, "
-         "`kmeans`, `adjusted_rand_index`, `cluster_study`, `reparameterisations`, `uniqueness`, `generate`, "
+         "`cluster_study` (its k-means, features and ARI are `splatfield.segment`'s: `cluster_labels`, "
+         "`theta_features`, `adjusted_rand_index`; `segment.cluster` clusters whole scenes, see "
+         "[SEGMENT.md](SEGMENT.md)), `reparameterisations`, `uniqueness`, `generate`, "
          "`line_plot`, `morph_strip`, `false_colour`), `splatfield.vae.dataset` (`LatentDataset`, "
          "`save_latents`) and `splatfield.io.ply` (`write(splats.with_extras(cluster=labels), path)`, `read_extra`). "
          "CLI: `splatfield vae robustness | interpolate | cluster | uniqueness | sample` "
