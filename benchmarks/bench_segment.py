@@ -52,7 +52,16 @@ from splatfield.example import example_scene
 from splatfield.imageio import contact_sheet, save_image
 from splatfield.orbit import orbit_cameras, robust_bounds
 from splatfield.render import render
-from splatfield.segment import adjusted_rand_index, cluster, lift, render_labels
+from splatfield.segment import (
+    adjusted_rand_index,
+    cluster,
+    connected_components,
+    feature_blocks,
+    feature_matrix,
+    kmeans,
+    lift,
+    render_labels,
+)
 from splatfield.segment.overlay import label_colours, overlay
 
 REPO = Path(__file__).resolve().parents[1]
@@ -273,16 +282,22 @@ def lift_rows(cases: Sequence[Case], settings: Sequence[tuple[str, dict]]) -> li
 
 
 def cluster_rows(cases: Sequence[Case]) -> list[str]:
-    rows = ["| composite | k | latent | position | latent+position | time (s, latent+position) |",
-            "|---|---:|---:|---:|---:|---:|"]
+    """ARI of ``segment.cluster`` (k = scenes) on latent, position and both, and of ``connected_components`` at its
+    defaults (no k). The latents are encoded once per composite and shared by the two latent rows (``cluster``
+    would encode them per call: the same numbers, twice the time)."""
+    rows = ["| composite | splats | k | latent | position | latent+position | connected components (parts) | "
+            "encode (s) |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for case in cases:
+        start = time.perf_counter()
+        blocks = feature_blocks(case.scene, ("latent", "position"))
+        encode = time.perf_counter() - start
         aris = []
-        for features in (("latent",), ("position",), ("latent", "position")):
-            start = time.perf_counter()
-            labels = cluster(case.scene, case.k, features=features)
-            seconds = time.perf_counter() - start
-            aris.append(adjusted_rand_index(labels, case.truth))
-        rows.append(f"| {case.name} | {case.k} | {aris[0]:.3f} | {aris[1]:.3f} | {aris[2]:.3f} | {seconds:.1f} |")
+        for names in (("latent",), ("position",), ("latent", "position")):
+            x = feature_matrix({n: blocks[n] for n in names})
+            aris.append(adjusted_rand_index(kmeans(x, case.k, seed=0).labels, case.truth))
+        parts = connected_components(case.scene)
+        rows.append(f"| {case.name} | {len(case.scene):,} | {case.k} | {aris[0]:.3f} | {aris[1]:.3f} | {aris[2]:.3f} | "
+                    f"{adjusted_rand_index(parts, case.truth):.3f} ({len(parts.unique())}) | {encode:.0f} |")
         print(rows[-1], file=sys.stderr, flush=True)
     return rows
 

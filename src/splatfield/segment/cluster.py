@@ -27,6 +27,7 @@ from .features import cluster_features, normalise_positions, standardise
 from .kmeans import kmeans
 
 FEATURES = ("latent", "position", "colour", "opacity", "scale", "theta")
+MIN_PART_SHARE = 0.005  # connected parts smaller than this share of their label's splats join a larger part
 LOGIT_CLAMP = 20.0  # opacity logits of +-inf (opacity exactly 1 / 0) are clamped here where features need finite
 
 
@@ -135,14 +136,15 @@ def connected_components(
     labels: Tensor | np.ndarray | None = None,
     neighbours: int = 8,
     radius: float | None = None,
-    min_size: int = 1,
+    min_size: int | None = None,
 ) -> Tensor:
     """Split each label's splats into the parts that are connected in 3D; (N,) int64 part ids, largest first.
 
     Two splats are linked when they share a label and one is among the other's ``neighbours`` nearest splats
     of that label, no further than ``radius`` apart (default: 4 x the median distance from a splat to its
-    nearest neighbour over the whole scene). Parts of fewer than ``min_size`` splats join the part of the
-    nearest splat in a larger part of the same label (where the label has one).
+    nearest neighbour over the whole scene). Parts of fewer than ``min_size`` splats (default: 0.5% of the
+    label's splats, at least 2) join the part of the nearest splat in a larger part of the same label (where the
+    label has one): stray floaters do not become objects of their own.
 
     Args:
         points: Splats (their means) or (N, 3) centres.
@@ -157,7 +159,7 @@ def connected_components(
         labels.cpu().numpy() if isinstance(labels, Tensor) else labels).astype(np.int64)
     if lab.shape != (n,):
         raise ValueError(f"labels must have shape ({n},), got {lab.shape}")
-    if neighbours < 1 or min_size < 1:
+    if neighbours < 1 or (min_size is not None and min_size < 1):
         raise ValueError(f"neighbours and min_size must be >= 1, got {neighbours} and {min_size}")
     if n == 0:
         return torch.zeros(0, dtype=torch.int64)
@@ -175,7 +177,7 @@ def connected_components(
         idx = np.flatnonzero(lab == value)
         comp = _split(pts[idx], neighbours, radius)
         sizes = np.bincount(comp)
-        big = sizes >= min_size
+        big = sizes >= (max(2, math.ceil(MIN_PART_SHARE * len(idx))) if min_size is None else min_size)
         if big.any() and not big.all():
             small = np.flatnonzero(~big[comp])
             anchor = np.flatnonzero(big[comp])
