@@ -78,7 +78,7 @@ def test_small_parts_join_their_nearest_big_part():
     stray = blobs(3, centres=((0.6, 0, 0),), radius=0.01, seed=5)[0]
     parts = connected_components(sf.Splats.concat([s, stray]), radius=0.1, min_size=1)
     assert len(parts.unique()) == 2
-    assert connected_components(sf.Splats.concat([s, stray]), radius=0.1).unique().tolist() == [0]  # 3 splats < 0.5% of 1003
+    assert connected_components(sf.Splats.concat([s, stray]), radius=0.1).unique().tolist() == [0]  # 3 < 0.5% of 1003
     merged = connected_components(sf.Splats.concat([s, stray]), radius=0.1, min_size=5)
     assert merged.unique().tolist() == [0]
     with pytest.raises(ValueError):
