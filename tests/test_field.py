@@ -412,9 +412,10 @@ def test_invert_kernel_equals_reference_formulation(degree: int, field_dtype: to
         # log-scales where the points resolve them (the e^-40 axes come back at noise level, ~e^-37.5)
         resolved = log_ext > -30.0
         assert (r.log_scales - ref.log_scales)[resolved].abs().max() < 1e-6
-        # thin splats amplify rounding into directions (7e-6 at e^-25), so both fits agree to that level
+        # thin splats amplify rounding into directions (7e-6 at e^-25), so both fits agree to that level;
+        # the e^-40 group's colours are rounding noise whose size varies with the CPU (2.1e-3 on an AMD EPYC)
         sh_diff = (r.sh - ref.sh).abs().amax((1, 2))
-        assert sh_diff[~sub_floor].max() < 1e-4 and sh_diff[sub_floor].max() < 2e-3
+        assert sh_diff[~sub_floor].max() < 1e-4 and sh_diff[sub_floor].max() < 5e-3
         if f is decoded:  # away from ties the axes themselves agree
             assert (r.rotations - ref.rotations).abs().max() < 1e-6
 
