@@ -43,7 +43,7 @@ PRESETS = {
 }
 DEFAULT_PRESET = "balanced"
 PRUNE_OFFSET_STEP = 0.75  # the pruning offsets the search tries (codec.quantize), in 0.5 log2 units
-MAX_PRUNE_STEPS = 3
+MAX_PRUNE_STEPS = 5  # the best offset reached +-2.25 (3 steps) on two validation scenes: room beyond it
 SCREEN_TOLERANCE = 0.2  # each pruning offset's quality is bracketed to this while screening
 FINETUNE_HEADROOM = 0.15  # fine-tuning first tries this much lower quality than the search found
 
