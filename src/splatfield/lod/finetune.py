@@ -4,8 +4,10 @@ the original's, with no photos.
 The targets are renders of the original from the codec's fine-tuning views
 (:func:`splatfield.compress.finetune.training_cameras`: orbits at three elevations, staggered from the views
 ``compare`` measures with, plus any given cameras). Every field of the decimated Gaussians is learnt with Adam
-on the L1 error of one random view per step; the learning rates are graphdeco-inria's initial ones, the
-position's relative to the scene's extent.
+on the L1 error of one random view per step, at a tenth of graphdeco-inria's initial learning rates (the
+position's relative to the scene's extent): a short run starts from a good scene, and at the full rates Adam's
+first steps move every value by a whole step (on a validation scene at 49 dB, 100 steps cost 4 dB; at a
+tenth, 150 steps gained 0.3 dB there, 0.7 dB at 41 dB and 1.3 dB at 33 dB).
 """
 
 from __future__ import annotations
@@ -22,24 +24,26 @@ from ..compress.finetune import training_cameras
 from ..orbit import robust_bounds
 from ..splats import FIELD_NAMES, Splats
 
-# graphdeco-inria's learning rates: positions (times the scene's extent), SH DC and rest, opacity logits,
-# log-scales, quaternions
+# graphdeco-inria's initial learning rates: positions (times the scene's extent), SH DC and rest, opacity
+# logits, log-scales, quaternions; self-distillation runs at RATE_FACTOR of them
 LEARNING_RATES = {"means": 1.6e-4, "sh_dc": 2.5e-3, "sh_rest": 2.5e-3 / 20, "opacity_logits": 0.05,
                   "log_scales": 5e-3, "quats": 1e-3}
+RATE_FACTOR = 0.1
 LOGIT_LIMIT = 16.0  # opacities of exactly 1 (logit +inf) have no gradient: they start at sigmoid(16)
 
 
 def self_distill(splats: Splats, original: Splats, steps: int, cameras: Sequence[Camera] = (),
-                 targets: list[Tensor] | None = None, seed: int = 0, lr_scale: float = 1.0,
-                 on_step: Callable[[int, float], None] | None = None) -> Splats:
+                 targets: list[Tensor] | None = None, views: Sequence[Camera] | None = None, seed: int = 0,
+                 lr_scale: float = 1.0, on_step: Callable[[int, float], None] | None = None) -> Splats:
     """``splats`` after ``steps`` Adam steps matching the renders of ``original``.
 
     Args:
         splats: the scene to refine (e.g. a decimated ``original``); extras are kept unchanged.
         original: the scene whose renders are the targets.
         cameras: extra training views beside the orbit ones.
-        targets: the original's renders of ``training_cameras(original, cameras)`` (computed when None).
-        lr_scale: multiplies every learning rate.
+        targets: the original's renders of the training views (computed when None).
+        views: the training views; default ``training_cameras(original, cameras)``.
+        lr_scale: multiplies every learning rate (RATE_FACTOR x graphdeco-inria's).
         on_step: called with (step, loss) after each step.
 
     Returns the refined splats (float32 on the CPU), or ``splats`` unchanged when ``steps`` is 0 or the loss
@@ -51,7 +55,7 @@ def self_distill(splats: Splats, original: Splats, steps: int, cameras: Sequence
         return splats
     from ..render import render
 
-    cams = training_cameras(original, cameras)
+    cams = list(views) if views is not None else training_cameras(original, cameras)
     if targets is None:
         with torch.no_grad():
             targets = [render(original, c).rgb.clamp(0, 1) for c in cams]
@@ -68,7 +72,8 @@ def self_distill(splats: Splats, original: Splats, steps: int, cameras: Sequence
     for p in params.values():
         p.requires_grad_(True)
     rates = {**LEARNING_RATES, "means": LEARNING_RATES["means"] * extent}
-    opt = torch.optim.Adam([{"params": [p], "lr": rates[k] * lr_scale} for k, p in params.items()], eps=1e-15)
+    opt = torch.optim.Adam([{"params": [p], "lr": rates[k] * RATE_FACTOR * lr_scale} for k, p in params.items()],
+                           eps=1e-15)
     g = torch.Generator().manual_seed(seed)
 
     def current() -> Splats:
