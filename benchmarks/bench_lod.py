@@ -42,7 +42,7 @@ SHARED = {"biker": "biker.compressed.ply", "tile_lod1": "tile_lod1_sh3.ply", "ti
           "fruit_drops": "fruit_drops_sh3.ply"}
 FRACTIONS = (0.5, 0.25, 0.1)
 FINETUNE = {0.1: 200}
-TAUS = (2.0, 8.0, 32.0)
+TAUS = (16.0, 32.0, 64.0, 128.0)
 
 
 def _run(cmd: list[str], shown: str) -> tuple[str, float]:
