@@ -48,10 +48,10 @@ def psnr_of(reference_renders: list[torch.Tensor], cams, scene) -> float:
 
 def variants() -> dict[str, Callable]:
     from splatfield.lod import build_kd_tree, decimate, merge_pairwise
-    from splatfield.lod.decimate import _without_negligible, significance
+    from splatfield.lod.decimate import NEGLIGIBLE, _without_negligible, significance
 
-    def pairwise(s, n, sig, *, negligible=True, use_mass=True, **kw):
-        keep = _without_negligible(sig, len(s) - n) if negligible else np.ones(len(s), dtype=bool)
+    def pairwise(s, n, sig, *, negligible=NEGLIGIBLE, use_mass=True, **kw):
+        keep = _without_negligible(sig, len(s) - n, negligible)
         kept = s[torch.from_numpy(keep)]
         tree = merge_pairwise(kept, target=n, mass=sig[keep] if use_mass else None, **kw)
         return tree.splats(tree.roots)
@@ -61,13 +61,22 @@ def variants() -> dict[str, Callable]:
         tree = build_kd_tree(s[torch.from_numpy(keep)], mass=sig[keep])
         return tree.splats(tree.frontier(n))
 
+    def with_views(s, n, views, size):
+        from splatfield.compress.significance import global_significance, significance_cameras
+
+        sig = global_significance(s, significance_cameras(s, views, *size))
+        return pairwise(s, n, sig)
+
     del significance  # the variants get the default significance from run()
     return {
         "default (decimate)": lambda s, n, sig: decimate(s, n),
         "half per generation": lambda s, n, sig: pairwise(s, n, sig, per_generation=0.5),
         "a tenth per generation": lambda s, n, sig: pairwise(s, n, sig, per_generation=0.1),
         "merge weights as mass (no views)": lambda s, n, sig: pairwise(s, n, sig, use_mass=False),
-        "no deletion of negligible splats": lambda s, n, sig: pairwise(s, n, sig, negligible=False),
+        "no deletion of negligible splats": lambda s, n, sig: pairwise(s, n, sig, negligible=0.0),
+        "deletion below 1% of the mean significance": lambda s, n, sig: pairwise(s, n, sig, negligible=0.01),
+        "12 significance views (320x240)": lambda s, n, sig: with_views(s, n, 12, (320, 240)),
+        "24 significance views at 160x120": lambda s, n, sig: with_views(s, n, 24, (160, 120)),
         "spread 0 (plain clamp)": lambda s, n, sig: pairwise(s, n, sig, spread=0.0),
         "spread 0.5": lambda s, n, sig: pairwise(s, n, sig, spread=0.5),
         "spread 1 (weight conserved)": lambda s, n, sig: pairwise(s, n, sig, spread=1.0),

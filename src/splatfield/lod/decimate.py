@@ -1,8 +1,8 @@
 """``decimate``: a scene of exactly n splats that renders like the original.
 
-1. Every splat's significance: the sum of alpha x transmittance over the pixels of orbit views at three
-   elevations (:mod:`splatfield.compress.significance`, at 320x240: the ranking needs no finer pixels). It is
-   what each splat contributes to the images, occlusion included, which no view-independent weight knows.
+1. Every splat's significance: the sum of alpha x transmittance over the pixels of 24 orbit views at three
+   elevations (:mod:`splatfield.compress.significance`, at 320x240: a quarter of the pixels at little loss). It
+   is what each splat contributes to the images, occlusion included, which no view-independent weight knows.
 2. Splats contributing less than :data:`NEGLIGIBLE` of the mean significance are deleted, least first (at
    most as many as the count asks to remove): merging them would move their neighbours for nothing.
 3. The rest merge pairwise, cheapest first (:func:`splatfield.lod.pairwise.merge_pairwise`), with the
@@ -30,7 +30,7 @@ from .kdtree import build_kd_tree
 from .pairwise import merge_pairwise
 
 METHODS = ("pairwise", "kd")
-SIGNIFICANCE_VIEWS = 12
+SIGNIFICANCE_VIEWS = 24
 SIGNIFICANCE_SIZE = (320, 240)
 NEGLIGIBLE = 0.03  # of the mean significance; chosen on the validation scenes (docs/LOD.md)
 
@@ -121,10 +121,10 @@ def decimate(splats: Splats, n: int, finetune_steps: int = 0, method: str = "pai
     return out.to(splats.device, splats.dtype)
 
 
-def _without_negligible(sig: np.ndarray, removable: int) -> np.ndarray:
-    """(N,) keep-mask without the splats below NEGLIGIBLE x the mean significance, least first, at most
+def _without_negligible(sig: np.ndarray, removable: int, fraction: float = NEGLIGIBLE) -> np.ndarray:
+    """(N,) keep-mask without the splats below ``fraction`` x the mean significance, least first, at most
     ``removable`` of them."""
-    low = np.flatnonzero(sig < NEGLIGIBLE * sig.mean()) if len(sig) else np.zeros(0, dtype=np.int64)
+    low = np.flatnonzero(sig < fraction * sig.mean()) if len(sig) else np.zeros(0, dtype=np.int64)
     low = low[np.argsort(sig[low], kind="stable")][:removable]
     keep = np.ones(len(sig), dtype=bool)
     keep[low] = False
