@@ -6,7 +6,7 @@ Each generation takes every Gaussian's ``neighbours`` nearest centres (a k-d tre
 ``per_generation`` of the Gaussians in one generation; the parents join the next generation. splat-transform's
 ``--decimate`` works in generations too, but halves the scene in each (every Gaussian merges once, in groups
 of up to four); taking only the cheapest quarter keeps the order close to a one-merge-at-a-time greedy: on
-the validation scenes a quarter scores as well as a tenth, and half loses 10-18 dB at 50% of the splats.
+the validation scenes a quarter scores as well as a tenth, and half loses up to 21 dB (docs/LOD.md).
 """
 
 from __future__ import annotations
@@ -24,8 +24,9 @@ from .tree import MergeTree
 PER_GENERATION = 0.25
 NEIGHBOURS = 8
 # How far a parent whose summed weight exceeds its surface grows (spread_saturated); chosen on the
-# validation scenes (docs/LOD.md): 0 (the plain clamp) leaves cracks between opaque parents, 1 (all the
-# weight kept) blurs them; a quarter scored best at 50%, 25% and 10% of the splats.
+# validation scenes (docs/LOD.md): 0 (the plain clamp) leaves cracks between opaque parents (up to 5 dB lost
+# on the example scenes), 1 (all the weight kept) blurs them; a quarter and a half score alike on average,
+# a quarter better on the deepest decimations.
 SPREAD = 0.25
 
 

@@ -224,8 +224,10 @@ class LodStore:
     def gaussians(self, rows: np.ndarray) -> Splats:
         """The Gaussians of ``rows`` (in that order) as float32 Splats."""
         rows = np.asarray(rows, dtype=np.int64)
-        cols = {f: torch.from_numpy(_Rows(self, self._arrays[f])[rows].copy()) for f in GAUSSIAN_ARRAYS}
-        self.rows_read -= (len(GAUSSIAN_ARRAYS) - 1) * len(rows)  # one row per node, however many arrays
+        if len(rows) and (rows.min() < 0 or rows.max() >= self.num_nodes):
+            raise IndexError(f"rows outside 0..{self.num_nodes - 1}")
+        cols = {f: torch.from_numpy(np.array(self._arrays[f][rows])) for f in GAUSSIAN_ARRAYS}
+        self.rows_read += len(rows)  # one row per node, however many arrays hold its fields
         return Splats(**cols)
 
     def close(self) -> None:
