@@ -158,13 +158,13 @@ def bench_scene(name: str, src: Path) -> dict:
 
 def validation_files(work: Path) -> dict[str, Path]:
     """Generated scenes with seeds that no design experiment used (lod_design.py runs validation_set())."""
-    from validation_scenes import _untied, capture_like
+    from validation_scenes import _untied, capture_like, tile_like
 
     import splatfield as sf
     from splatfield.example import example_scene
 
     scenes = {"val_capture_sh0": capture_like(60000, 0, seed=21), "val_capture_sh3": capture_like(30000, 3, seed=22),
-              "val_example_sh3": _untied(example_scene(3, seed=23))}
+              "val_example_sh3": _untied(example_scene(3, seed=23)), "val_tile": tile_like(30000, seed=24)}
     out = {}
     for name, s in scenes.items():
         out[name] = work / f"{name}.ply"
