@@ -6,8 +6,9 @@ import pytest
 import torch
 from _edit_scenes import labelled, small_scene
 
-from splatfield.edit import ACTIONS, apply_actions, crop_box, keep, translate
+from splatfield.edit import ACTIONS, apply_actions, crop_box, crop_sphere, keep, translate
 from splatfield.edit.frames import euler_to_rotmat
+from splatfield.lod import decimate
 
 
 def test_actions_apply_in_the_order_given():
@@ -46,6 +47,7 @@ def test_every_action_is_checked_before_any_runs():
     for bad, message in [(("rotate", "1,2"), "--rotate: expects x,y,z"), (("crop-box", "1,1,1,0,0,0"), "minimum"),
                          (("sh-degree", "4"), "0..3"), (("morton", "yes"), "takes no value"),
                          (("keep", "opacity >"), "bad expression"), (("warp", "1"), "unknown action 'warp'"),
+                         (("decimate", "150%"), "0..100"), (("decimate", "half"), "a splat count"),
                          (("filter-nan",), r"\(name, value\) pair")]:
         with pytest.raises(ValueError, match=message):
             apply_actions(s, [bad])
@@ -63,17 +65,26 @@ def test_results_report_counts_and_notes():
     assert seen[-1].after == len(out) and "isolated" in seen[1].note
 
 
+def test_decimate_merges_to_the_count_and_keeps_a_smaller_scene_whole():
+    s = small_scene(120, sh_degree=1)
+    assert len(apply_actions(s, [("decimate", "25%")])) == 30
+    after_crop = apply_actions(s, [("crop-sphere", "0,0,0,0.3"), ("decimate", "40")])
+    assert len(after_crop) == min(40, len(crop_sphere(s, (0, 0, 0), 0.3)))
+    assert apply_actions(s, [("decimate", "500")]) == s
+    assert apply_actions(s, [("decimate", "12")]) == decimate(s, 12)
+
+
 def test_the_registry_names_every_action_once_with_help():
     assert len(ACTIONS) == len(set(ACTIONS)) and all(spec.help for spec in ACTIONS.values())
     assert {"translate", "rotate", "scale", "crop-box", "crop-sphere", "delete-box", "keep", "delete",
-            "filter-nan", "sh-degree", "remove-floaters", "morton"} <= set(ACTIONS)
+            "filter-nan", "sh-degree", "remove-floaters", "decimate", "morton"} <= set(ACTIONS)
 
 
 def test_every_action_accepts_an_empty_scene():
     empty = small_scene(10, sh_degree=3)[:0]
     values = {"translate": "1,2,3", "rotate": "10,20,30", "scale": "2", "crop-box": "-1,-1,-1,1,1,1",
               "crop-sphere": "0,0,0,1", "delete-box": "-1,-1,-1,1,1,1", "keep": "opacity > 0.1",
-              "delete": "scale_max > 1", "sh-degree": "1"}
+              "delete": "scale_max > 1", "sh-degree": "1", "decimate": "50%"}
     actions = [(name, values.get(name)) for name in ACTIONS]
     out = apply_actions(empty, actions)
     assert len(out) == 0 and out.sh_degree == 1

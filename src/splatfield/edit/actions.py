@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from ..lod.decimate import decimate, target_count
 from ..splats import Splats
 from .expression import Expression, parse_expression
 from .filters import crop_box, crop_sphere, delete, filter_nan, filter_sh, keep
@@ -105,6 +106,18 @@ def _remove_floaters(splats: Splats, criteria: dict[str, float]) -> tuple[Splats
     return out, f"faint {report.faint}, huge {report.huge}, isolated {report.isolated}"
 
 
+def _decimation(value: Any) -> str:
+    text = str(value).strip()
+    target_count(text, 2**62)  # the syntax only: the count is checked against the scene when the action runs
+    return text
+
+
+def _decimate(splats: Splats, spec: str) -> tuple[Splats, str]:
+    # a count above the scene's keeps it whole, as splat-transform's --decimate does
+    n = target_count(spec, len(splats)) if spec.endswith("%") else min(int(spec), len(splats))
+    return decimate(splats, n), ""
+
+
 def _plain(fn: Callable[[Splats, Any], Splats]) -> Callable[[Splats, Any], tuple[Splats, str]]:
     return lambda s, v: (fn(s, v), "")
 
@@ -149,6 +162,8 @@ ACTIONS: dict[str, ActionSpec] = {spec.name: spec for spec in (
     ActionSpec("sh-degree", "D", "drop SH bands above degree D (0-3)", _degree, _plain(filter_sh)),
     ActionSpec("remove-floaters", None, "delete faint, huge and isolated splats", _floater_criteria,
                _remove_floaters),
+    ActionSpec("decimate", "N|N%", "merge splats down to N of them (or N% of the count) by moment matching "
+               "(splatfield.lod.decimate)", _decimation, _decimate),
     ActionSpec("morton", None, "reorder splats along a Morton (Z-order) curve", _flag,
                _plain(lambda s, v: morton_reorder(s))),
 )}
