@@ -1,10 +1,12 @@
-"""COLMAP sparse models: read the cameras of ``cameras.{bin,txt}`` + ``images.{bin,txt}``; write them as text.
+"""COLMAP sparse models: read the cameras of ``cameras.{bin,txt}`` + ``images.{bin,txt}`` and the sparse
+points of ``points3D.{bin,txt}``; write all three (text or binary).
 
 Only the pinhole part of each COLMAP camera model is used (fx, fy, cx, cy). Models with lens
 distortion (SIMPLE_RADIAL, RADIAL, OPENCV, FULL_OPENCV, FOV, ...) are read with the distortion ignored,
 and a :class:`UserWarning` names them when a distortion parameter is non-zero; fisheye models always warn,
 since their projection is not a pinhole one even with zero parameters. Undistort the images first
-(``colmap image_undistorter``) for exact results, as 3DGS training does.
+(``colmap image_undistorter``) for exact results, as 3DGS training does; ``distortion="error"`` refuses
+such models instead (fitting needs exact pinhole cameras).
 
 COLMAP's conventions match :class:`~splatfield.camera.Camera`'s: OpenCV axes, the image quaternion
 qvec = (w, x, y, z) and tvec map world to camera, and the principal point is measured from the
@@ -273,22 +275,35 @@ def _add_camera(cams: dict[int, _Intrinsics], path: Path, cam_id: int, model: _M
 
 
 # ---------------------------------------------------------------------- public API
-def read_colmap_cameras(path: str | os.PathLike) -> list[Camera]:
+def read_colmap_cameras(path: str | os.PathLike, distortion: str = "warn") -> list[Camera]:
     """The registered images of a COLMAP sparse model as cameras, sorted by image name.
 
     Args:
         path: the model folder (with cameras.bin + images.bin or cameras.txt + images.txt; a dataset root
             with the model in ``sparse/0`` also works) or the path of either file.
+        distortion: what to do with a camera whose model has non-zero distortion (or is a fisheye):
+            "warn" (use its pinhole part, with one warning) or "error" (raise CameraFormatError naming
+            the model).
 
     Returns:
         One :class:`Camera` per image, ``name`` = the image name (its path relative to the image folder).
 
     Raises:
-        CameraFormatError: missing, truncated or malformed files, unknown camera ids or models.
+        CameraFormatError: missing, truncated or malformed files, unknown camera ids or models, or a
+            distorted model with ``distortion="error"``.
     """
+    if distortion not in ("warn", "error"):
+        raise ValueError(f"distortion must be 'warn' or 'error', got {distortion!r}")
     cams_path, imgs_path = _model_files(path)
     binary = cams_path.suffix == ".bin"
     intrinsics = (_read_cameras_bin if binary else _read_cameras_txt)(cams_path)
+    if distortion == "error":
+        for cam_id, cam in sorted(intrinsics.items()):
+            if cam.ignored_distortion():
+                raise CameraFormatError(
+                    f"{cams_path}: camera {cam_id} uses the distorted {cam.model.name} model; undistort the "
+                    f"images first (colmap image_undistorter) to get PINHOLE / SIMPLE_PINHOLE cameras"
+                )
     images = (_read_images_bin if binary else _read_images_txt)(imgs_path)
     if not images:
         raise CameraFormatError(f"{imgs_path}: the model has no registered images")
@@ -320,21 +335,99 @@ def read_colmap_cameras(path: str | os.PathLike) -> list[Camera]:
     return out
 
 
-def write_colmap_cameras(cameras: Sequence[Camera], folder: str | os.PathLike) -> None:
-    """Write ``cameras.txt`` and ``images.txt`` (PINHOLE, one camera per image, no keypoints) atomically.
+def _points_file(path: str | os.PathLike) -> Path | None:
+    """``points3D`` of the model at ``path`` (same folder and format as its cameras file), or None."""
+    cams, _ = _model_files(path)
+    points = cams.with_name(f"points3D{cams.suffix}")
+    return points if points.is_file() else None
 
-    Image ids and camera ids are 1..N in the given order; names must be unique, non-empty, single-line and
-    without leading/trailing spaces (COLMAP's text format could not represent them otherwise).
+
+def read_colmap_points(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray] | None:
+    """The sparse points of a COLMAP model: (P, 3) float64 positions and (P, 3) uint8 colours.
+
+    Args:
+        path: as for :func:`read_colmap_cameras`; ``points3D.bin`` / ``.txt`` is read from the folder
+            (and in the format) of the model's cameras file.
+
+    Returns:
+        (xyz, rgb), or None when the model has no points3D file.
+
+    Raises:
+        CameraFormatError: a truncated or malformed points file.
     """
+    points = _points_file(path)
+    if points is None:
+        return None
+    xyz: list[tuple[float, float, float]] = []
+    rgb: list[tuple[int, int, int]] = []
+    if points.suffix == ".bin":
+        with _mapped(points) as r:
+            # fixed part of a record: id, xyz, rgb, error, track length
+            for _ in range(r.count(8 + 24 + 3 + 8 + 8, "points")):
+                (_pid, x, y, z, cr, cg, cb, _err, n_track) = r.unpack("<Q3d3BdQ")
+                r.skip(8 * n_track)  # (image id, keypoint index) int32 pairs, not needed here
+                xyz.append((x, y, z))
+                rgb.append((cr, cg, cb))
+            _check_end(r)
+    else:
+        for lineno, line in _data_lines(points):
+            if not line:
+                continue
+            fields = line.split()
+            if len(fields) < 8 or (len(fields) - 8) % 2:
+                raise CameraFormatError(f"{points}:{lineno}: expected 'POINT3D_ID X Y Z R G B ERROR TRACK[]'")
+            try:
+                xyz.append((float(fields[1]), float(fields[2]), float(fields[3])))
+                rgb.append((int(fields[4]), int(fields[5]), int(fields[6])))
+            except ValueError:
+                raise CameraFormatError(f"{points}:{lineno}: bad number in {line!r}") from None
+    xyz_arr = np.array(xyz, dtype=np.float64).reshape(-1, 3)
+    rgb_arr = np.array(rgb, dtype=np.int64).reshape(-1, 3)
+    if not np.isfinite(xyz_arr).all():
+        raise CameraFormatError(f"{points}: non-finite point positions")
+    if ((rgb_arr < 0) | (rgb_arr > 255)).any():
+        raise CameraFormatError(f"{points}: point colours outside 0..255")
+    return xyz_arr, rgb_arr.astype(np.uint8)
+
+
+def _check_names(cameras: Sequence[Camera]) -> None:
     names = [c.name for c in cameras]
     if not cameras:
         raise ValueError("no cameras to write")
     if len(set(names)) != len(names):
         raise ValueError("camera names must be unique (they are COLMAP image names)")
     for n in names:
-        if not n or n != n.strip() or "\n" in n or "\r" in n:
+        if not n or n != n.strip() or "\n" in n or "\r" in n or "\x00" in n:
             raise ValueError(f"camera name {n!r} cannot be a COLMAP image name")
+
+
+def _pose(c: Camera) -> tuple[float, ...]:
+    q = rotmat_to_quat(torch.from_numpy(np.asarray(c.rotation, dtype=np.float64))).numpy()
+    return tuple(float(v) for v in (*q, *c.translation))
+
+
+def write_colmap_cameras(cameras: Sequence[Camera], folder: str | os.PathLike, binary: bool = False) -> None:
+    """Write ``cameras`` and ``images`` (``.txt``, or ``.bin`` when ``binary``) atomically: PINHOLE, one camera
+    per image, no keypoints.
+
+    Image ids and camera ids are 1..N in the given order; names must be unique, non-empty, single-line and
+    without leading/trailing spaces (COLMAP's text format could not represent them otherwise).
+    """
+    _check_names(cameras)
     folder = Path(folder)
+    if binary:
+        out = [struct.pack("<Q", len(cameras))]
+        for i, c in enumerate(cameras, start=1):
+            out.append(struct.pack("<iiQQ4d", i, _MODEL_IDS["PINHOLE"], c.width, c.height, c.fx, c.fy, c.cx, c.cy))
+        with atomic_write(folder / "cameras.bin") as f:
+            f.write(b"".join(out))
+        out = [struct.pack("<Q", len(cameras))]
+        for i, c in enumerate(cameras, start=1):
+            out.append(struct.pack("<i7di", i, *_pose(c), i) + c.name.encode("utf-8") + b"\x00"
+                       + struct.pack("<Q", 0))
+        with atomic_write(folder / "images.bin") as f:
+            f.write(b"".join(out))
+        return
     with atomic_write(folder / "cameras.txt", "w", encoding="utf-8") as f:
         f.write("# Camera list with one line of data per camera:\n")
         f.write("#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]\n")
@@ -347,7 +440,36 @@ def write_colmap_cameras(cameras: Sequence[Camera], folder: str | os.PathLike) -
         f.write("#   POINTS2D[] as (X, Y, POINT3D_ID)\n")
         f.write(f"# Number of images: {len(cameras)}, mean observations per image: 0\n")
         for i, c in enumerate(cameras, start=1):
-            q = rotmat_to_quat(torch.from_numpy(np.asarray(c.rotation, dtype=np.float64))).numpy()
-            t = c.translation
             # repr() of a float round-trips exactly
-            f.write(f"{i} {' '.join(repr(float(v)) for v in (*q, *t))} {i} {c.name}\n\n")
+            f.write(f"{i} {' '.join(repr(v) for v in _pose(c))} {i} {c.name}\n\n")
+
+
+def write_colmap_points(xyz: np.ndarray, rgb: np.ndarray, folder: str | os.PathLike, binary: bool = False) -> None:
+    """Write ``points3D.txt`` (or ``.bin``) atomically: ids 1..P, error 0, empty tracks.
+
+    Args:
+        xyz: (P, 3) positions; rgb: (P, 3) colours in 0..255.
+    """
+    xyz = np.asarray(xyz, dtype=np.float64).reshape(-1, 3)
+    rgb = np.asarray(rgb)
+    if rgb.shape != xyz.shape:
+        raise ValueError(f"rgb has shape {rgb.shape}, expected {xyz.shape}")
+    if not np.isfinite(xyz).all():
+        raise ValueError("point positions must be finite")
+    if ((rgb < 0) | (rgb > 255)).any():
+        raise ValueError("point colours must be in 0..255")
+    rgb = rgb.astype(np.uint8)
+    folder = Path(folder)
+    if binary:
+        rows = np.zeros(len(xyz), dtype=np.dtype([("id", "<u8"), ("xyz", "<f8", 3), ("rgb", "u1", 3),
+                                                  ("error", "<f8"), ("track", "<u8")]))
+        rows["id"], rows["xyz"], rows["rgb"] = np.arange(1, len(xyz) + 1), xyz, rgb
+        with atomic_write(folder / "points3D.bin") as f:
+            f.write(struct.pack("<Q", len(xyz)) + rows.tobytes())
+        return
+    with atomic_write(folder / "points3D.txt", "w", encoding="utf-8") as f:
+        f.write("# 3D point list with one line of data per point:\n")
+        f.write("#   POINT3D_ID, X, Y, Z, R, G, B, ERROR, TRACK[] as (IMAGE_ID, POINT2D_IDX)\n")
+        f.write(f"# Number of points: {len(xyz)}, mean track length: 0\n")
+        for i, (p, c) in enumerate(zip(xyz, rgb, strict=True), start=1):
+            f.write(f"{i} {float(p[0])!r} {float(p[1])!r} {float(p[2])!r} {c[0]} {c[1]} {c[2]} 0\n")

@@ -6,16 +6,19 @@ projection ``K [R | t]`` and x_cam = R x_world + t (OpenCV axes, as :class:`~spl
 
 The principal point in these files puts the centre of the top-left pixel at (0, 0) (the calibration
 convention of that data, as OpenCV's); :class:`~splatfield.camera.Camera` measures it from the pixel's
-corner, so 0.5 is added to cx and cy. The image size is read from each image's header.
+corner, so 0.5 is added to cx and cy (and subtracted on writing). The image size is read from each image's
+header.
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
+from .._atomic import atomic_write
 from ..camera import Camera
 from ..errors import CameraFormatError
 
@@ -78,3 +81,20 @@ def read_middlebury_par(path: str | os.PathLike) -> list[Camera]:
         w2c[:3, :3], w2c[:3, 3] = rot, t
         cams.append(Camera(k[0, 0], k[1, 1], k[0, 2] + 0.5, k[1, 2] + 0.5, width, height, w2c, fields[0]))
     return cams
+
+
+def write_middlebury_par(cameras: Sequence[Camera], path: str | os.PathLike) -> None:
+    """Write ``cameras`` as a Middlebury ``*_par.txt`` (atomically); each camera's ``name`` is its image file,
+    which :func:`read_middlebury_par` expects beside the file."""
+    if not cameras:
+        raise ValueError("no cameras to write")
+    for c in cameras:
+        if not c.name or len(c.name.split()) != 1 or c.name != c.name.strip():
+            raise ValueError(f"camera name {c.name!r} cannot be a Middlebury image name (one word)")
+    lines = [f"{len(cameras)}"]
+    for c in cameras:
+        k = [c.fx, 0.0, c.cx - 0.5, 0.0, c.fy, c.cy - 0.5, 0.0, 0.0, 1.0]
+        values = [*k, *c.rotation.reshape(-1), *c.translation]
+        lines.append(" ".join([c.name, *(repr(float(v)) for v in values)]))
+    with atomic_write(path, "w", encoding="utf-8") as f:
+        f.write("\n".join(lines) + "\n")

@@ -9,8 +9,8 @@ When no size is given (the Blender synthetic scenes), it is read from each frame
 converted to an OpenCV world-to-camera by flipping the camera's y and z axes. Scene normalisations that
 some tools store beside the frames (instant-ngp ``scale``/``offset``/``aabb_scale``, nerfstudio
 ``applied_transform``) are not applied: the cameras stay in the frame the matrices are written in.
-Distortion coefficients (``k1``, ``k2``, ``p1``, ``p2``, ...) are ignored with a warning, fisheye
-camera models too; equirectangular cameras are refused.
+Distortion coefficients (``k1``, ``k2``, ``p1``, ``p2``, ...) are ignored with a warning naming their
+values, fisheye camera models too; equirectangular cameras are refused.
 """
 
 from __future__ import annotations
@@ -19,11 +19,13 @@ import json
 import math
 import os
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .._atomic import atomic_write
 from ..camera import Camera
 from ..errors import CameraFormatError
 
@@ -40,29 +42,35 @@ def _number(value: Any, key: str, where: str) -> float:
     return float(value)
 
 
+def frame_image_path(folder: str | os.PathLike, file_path: str) -> Path | None:
+    """The image file a frame's ``file_path`` names (relative to ``folder``; a path without a suffix is tried
+    with the usual image suffixes, as the Blender scenes write them), or None when there is none."""
+    path = Path(folder) / file_path
+    candidates = [path] if path.suffix else []
+    candidates += [path.with_name(path.name + s) for s in _IMAGE_SUFFIXES]
+    return next((p for p in candidates if p.is_file()), None)
+
+
 def _image_size(folder: Path, file_path: Any, where: str) -> tuple[int, int]:
     """(width, height) from the header of the frame's image."""
     from PIL import Image, UnidentifiedImageError
 
     if not isinstance(file_path, str):
         raise CameraFormatError(f"{where}: no 'w'/'h' given and no 'file_path' to read the image size from")
-    path = folder / file_path
-    candidates = [path] if path.suffix else []
-    candidates += [path.with_name(path.name + s) for s in _IMAGE_SUFFIXES]
-    for p in candidates:
-        if p.is_file():
-            try:
-                with Image.open(p) as im:  # reads the header only
-                    return im.size
-            except (OSError, UnidentifiedImageError) as e:
-                raise CameraFormatError(f"{where}: cannot read the image size of {p} ({e})") from None
-    raise CameraFormatError(
-        f"{where}: no 'w'/'h' given and the image {path} was not found to read its size from"
-    )
+    p = frame_image_path(folder, file_path)
+    if p is None:
+        raise CameraFormatError(
+            f"{where}: no 'w'/'h' given and the image {folder / file_path} was not found to read its size from"
+        )
+    try:
+        with Image.open(p) as im:  # reads the header only
+            return im.size
+    except (OSError, UnidentifiedImageError) as e:
+        raise CameraFormatError(f"{where}: cannot read the image size of {p} ({e})") from None
 
 
-def _frame_camera(frame: Any, top: dict, folder: Path, where: str) -> tuple[Camera, bool]:
-    """The frame's camera, and whether distortion had to be ignored."""
+def _frame_camera(frame: Any, top: dict, folder: Path, where: str) -> tuple[Camera, list[str]]:
+    """The frame's camera, and the distortion it had to ignore (e.g. ``["k1=0.1"]``, ``["OPENCV_FISHEYE"]``)."""
     if not isinstance(frame, dict):
         raise CameraFormatError(f"{where}: a frame must be an object")
 
@@ -118,7 +126,8 @@ def _frame_camera(frame: Any, top: dict, folder: Path, where: str) -> tuple[Came
     w2c = np.linalg.inv(c2w @ _GL_TO_CV)
 
     name = frame.get("file_path", "")
-    distorted = fisheye or any(get(k) not in (None, 0) for k in _DISTORTION_KEYS)
+    distorted = [model.upper()] if fisheye else []
+    distorted += [f"{k}={get(k)}" for k in _DISTORTION_KEYS if get(k) not in (None, 0)]
     try:
         cam = Camera(fx, fy, cx, cy, width, height, w2c, name if isinstance(name, str) else str(name))
     except CameraFormatError as e:
@@ -126,11 +135,13 @@ def _frame_camera(frame: Any, top: dict, folder: Path, where: str) -> tuple[Came
     return cam, distorted
 
 
-def read_transforms_json(path: str | os.PathLike) -> list[Camera]:
+def read_transforms_json(path: str | os.PathLike, skip_missing_images: bool = False) -> list[Camera]:
     """The cameras of a ``transforms.json``, in the order of its frames.
 
     Args:
         path: the JSON file; image paths (``file_path``) are relative to its folder.
+        skip_missing_images: leave out the frames whose image file does not exist (one warning says how
+            many), as a dataset for fitting needs; by default such frames are kept (only the poses matter).
 
     Returns:
         One :class:`Camera` per frame, ``name`` = the frame's ``file_path`` as written.
@@ -148,11 +159,42 @@ def read_transforms_json(path: str | os.PathLike) -> list[Camera]:
         raise CameraFormatError(f"{path}: expected an object with a 'frames' list (NeRF transforms.json)")
     if not doc["frames"]:
         raise CameraFormatError(f"{path}: the 'frames' list is empty")
-    cams, distorted = [], False
-    for i, frame in enumerate(doc["frames"]):
+    frames = doc["frames"]
+    if skip_missing_images:
+        frames = [f for f in frames if not isinstance(f, dict) or
+                  (isinstance(f.get("file_path"), str) and frame_image_path(path.parent, f["file_path"]))]
+        if len(frames) < len(doc["frames"]):
+            warnings.warn(f"{path}: {len(doc['frames']) - len(frames)} of {len(doc['frames'])} frames skipped: "
+                          f"their image files are missing", stacklevel=2)
+        if not frames:
+            raise CameraFormatError(f"{path}: no frame has an image file")
+    cams, distorted = [], []
+    for i, frame in enumerate(frames):
         cam, d = _frame_camera(frame, doc, path.parent, f"{path}: frame {i}")
         cams.append(cam)
-        distorted |= d
+        distorted += [x for x in d if x not in distorted]
     if distorted:
-        warnings.warn(f"{path}: lens distortion ignored (only the pinhole part is used)", stacklevel=2)
+        shown = ", ".join(distorted[:6]) + (f" and {len(distorted) - 6} more" if len(distorted) > 6 else "")
+        warnings.warn(f"{path}: lens distortion ignored ({shown}; only the pinhole part is used)", stacklevel=2)
     return cams
+
+
+def write_transforms_json(cameras: Sequence[Camera], path: str | os.PathLike,
+                          file_paths: Sequence[str] | None = None) -> None:
+    """Write ``cameras`` as a ``transforms.json`` (atomically), intrinsics and size per frame.
+
+    Args:
+        file_paths: each frame's ``file_path`` (relative to the file's folder); default the camera names.
+    """
+    names = [c.name for c in cameras] if file_paths is None else list(file_paths)
+    if not cameras:
+        raise ValueError("no cameras to write")
+    if len(names) != len(cameras):
+        raise ValueError(f"{len(names)} file paths for {len(cameras)} cameras")
+    frames = []
+    for c, name in zip(cameras, names, strict=True):
+        c2w = c.camera_to_world @ _GL_TO_CV  # OpenCV camera axes -> OpenGL's
+        frames.append({"file_path": name, "fl_x": c.fx, "fl_y": c.fy, "cx": c.cx, "cy": c.cy, "w": c.width,
+                       "h": c.height, "transform_matrix": c2w.tolist()})
+    with atomic_write(path, "w", encoding="utf-8") as f:
+        json.dump({"frames": frames}, f, indent=1)
