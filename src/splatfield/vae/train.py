@@ -20,14 +20,11 @@ killed at any moment leaves the previous checkpoint in charge.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import json
 import math
 import os
 import shutil
-import signal
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,6 +35,7 @@ from safetensors.torch import save as st_save
 from torch import Tensor
 
 from .._atomic import atomic_write
+from .._runlog import CsvLog, InterruptAtStepEnd
 from ..errors import ConfigMismatchError, ModelFileError
 from ..sh import sh_to_rgb
 from ..splats import Splats
@@ -442,7 +440,7 @@ def _restore_optimizer(opt: torch.optim.Optimizer, tensors: dict[str, Tensor], m
 
 
 def _save_checkpoint(out_dir: Path, model: SFVAE | ParamVAE, opt: torch.optim.Optimizer, stream: SplatStream,
-                     step: int, elapsed_s: float, keep: int, logs: list[_CsvLog]) -> None:
+                     step: int, elapsed_s: float, keep: int, logs: list[CsvLog]) -> None:
     """Commit the state after ``step`` whole steps: written aside, renamed into place, then named in latest.json.
 
     Only a complete ``checkpoints/step-N`` folder is ever renamed into place, and ``latest.json`` (the
@@ -498,80 +496,7 @@ def _load_checkpoint(out_dir: Path, model: SFVAE | ParamVAE, opt: torch.optim.Op
     return int(meta["step"]), float(meta.get("elapsed_s", 0.0))
 
 
-class _InterruptAtStepEnd:
-    """Holds Ctrl-C (SIGINT) until the current step is whole, so the checkpoint written for it is consistent.
-
-    Raising at once would leave the data stream and the RNG past the step's draws (or the weights half
-    updated) while the step counter is not, and a resume from that checkpoint would take another path.
-    A second Ctrl-C raises at once (the last committed checkpoint stays in charge). Signals only reach the
-    main thread, so elsewhere nothing is installed and ``pending`` stays False.
-    """
-
-    pending = False
-
-    def __enter__(self) -> _InterruptAtStepEnd:
-        self._installed = threading.current_thread() is threading.main_thread()
-        if self._installed:
-            self._previous = signal.signal(signal.SIGINT, self._handle)
-        return self
-
-    def _handle(self, signum: int, frame: object) -> None:
-        if self.pending:
-            raise KeyboardInterrupt
-        self.pending = True
-
-    def __exit__(self, exc_type: type[BaseException] | None, *exc: object) -> None:
-        if self._installed:
-            # None: the previous handler was not set from Python; Python's own is the closest equivalent.
-            signal.signal(signal.SIGINT, signal.default_int_handler if self._previous is None else self._previous)
-        if self.pending and exc_type is None:
-            raise KeyboardInterrupt  # arrived after the last step's check: that step is committed already
-
-
 # ------------------------------------------------------------------------------------------ logs
-class _CsvLog:
-    """Append-only CSV, one row per logged step; on resume it keeps exactly the rows of the committed steps.
-
-    Rows of later steps (written before the process died) are dropped, as is a last line without its
-    newline: the row a process was killed while appending. Both are produced again by the resumed run.
-    """
-
-    def __init__(self, path: Path, committed_step: int | None) -> None:
-        self.path = path
-        self.fields: list[str] | None = None
-        if committed_step is None:
-            path.unlink(missing_ok=True)
-            return
-        if not path.exists():
-            return
-        lines = path.read_text().splitlines(keepends=True)
-        if lines and not lines[-1].endswith("\n"):
-            lines.pop()
-        rows = [r for r in csv.DictReader(lines) if int(r["step"]) <= committed_step]
-        self.fields = list(rows[0].keys()) if rows else None
-        with atomic_write(path, "w", newline="") as f:
-            if self.fields:
-                w = csv.DictWriter(f, fieldnames=self.fields)
-                w.writeheader()
-                w.writerows(rows)
-
-    def write(self, row: dict[str, float | int]) -> None:
-        new = self.fields is None
-        if new:
-            self.fields = list(row)
-        with self.path.open("a", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=self.fields, extrasaction="ignore")
-            if new:
-                w.writeheader()
-            w.writerow(row)
-
-    def sync(self) -> None:
-        """Flush the rows written so far to the disk (the OS may hold them in memory)."""
-        if self.path.exists():
-            with self.path.open("rb") as f:
-                os.fsync(f.fileno())
-
-
 def _load_pool(paths: list[str]) -> Splats | None:
     if not paths:
         return None
@@ -632,8 +557,8 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = True, progres
         _load_init(model, config.init)
     step, elapsed_before = _load_checkpoint(out_dir, model, opt, stream, device) if resuming else (0, 0.0)
     val_set = validation_splats(config.val_size, config.sh_degree, config.val_seed, config.distribution())
-    log = _CsvLog(out_dir / "log.csv", step if resuming else None)
-    val_log = _CsvLog(out_dir / "val.csv", step if resuming else None)
+    log = CsvLog(out_dir / "log.csv", step if resuming else None)
+    val_log = CsvLog(out_dir / "val.csv", step if resuming else None)
     field_loss = config.field_loss()
     end = total if stop_after is None else min(total, stop_after)
 
@@ -643,7 +568,7 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = True, progres
                    TextColumn("{task.fields[info]}"), TimeElapsedColumn(), TimeRemainingColumn(),
                    disable=not progress)
     t0 = time.perf_counter() - elapsed_before  # elapsed_s counts training time across resumptions
-    with _InterruptAtStepEnd() as interrupt, bar:
+    with InterruptAtStepEnd() as interrupt, bar:
         task = bar.add_task("train", total=total, completed=step, info="")
         while step < end:
             lr = lr_at(config, step)
