@@ -25,3 +25,12 @@ def _probe(**env: str) -> list[int]:
 def test_omp_num_threads_holds_for_torch_and_numba():
     assert _probe(OMP_NUM_THREADS="1") == [1, 1]
 
+
+
+def test_idle_openmp_threads_sleep_unless_the_user_chose():
+    probe = "import os, splatfield; print(os.environ['OMP_WAIT_POLICY'])"
+    clean = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    run = lambda env: subprocess.run([sys.executable, "-c", probe], env=env, check=True, capture_output=True,  # noqa: E731
+                                     text=True).stdout.strip()
+    assert run(clean) == "PASSIVE"
+    assert run({**clean, "OMP_WAIT_POLICY": "ACTIVE"}) == "ACTIVE"

@@ -1,11 +1,20 @@
-"""One thread budget for torch and numba, taken from ``OMP_NUM_THREADS``."""
+"""One thread budget for torch and numba, taken from ``OMP_NUM_THREADS``, and idle OpenMP threads that sleep.
+
+torch and numba's kernels share libgomp, whose idle threads spin by default. On a machine whose cores other
+processes also use, a spinning thread holds a core that the thread it waits for needs: measured on 2 shared
+cores (load 7), one fitting step (50k splats, 320x240) took 1.55 s with spinning and 0.36 s with
+``OMP_WAIT_POLICY=PASSIVE``. libgomp reads the policy when it loads, so it is set here, before torch and numba
+are imported (unless the user set it, or imported torch before splatfield).
+"""
 
 from __future__ import annotations
 
 import os
 
-import numba
-import torch
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import numba  # noqa: E402  (after the policy: libgomp reads it when torch / numba load it)
+import torch  # noqa: E402
 
 
 def share_thread_budget() -> None:

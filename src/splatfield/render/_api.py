@@ -32,6 +32,9 @@ class RenderOutput:
         n_visible: number of splats with ``radii > 0``.
         n_blends: number of (pixel, Gaussian) pairs alpha-blended; None on the gsplat backend.
         backend: "cpu" or "gsplat", whichever rendered.
+        means2d: (..., N, 2) pixel centres of the projected splats as the rasteriser used them ((N, 2) on
+            the CPU backend, gsplat's (1, N, 2) on CUDA); call ``retain_grad()`` on it before
+            ``backward()`` to read the screen-space positional gradient (densification uses it).
     """
 
     rgb: Tensor
@@ -41,6 +44,7 @@ class RenderOutput:
     n_visible: int
     n_blends: int | None
     backend: str
+    means2d: Tensor | None = None
 
 
 def _check_inputs(splats: Splats, camera: Camera, sh_degree: int | None) -> int:
@@ -121,8 +125,8 @@ def render(
             raise ValueError(f"backend={backend!r} needs splats on a CUDA device, got {splats.device}; "
                              "move them with splats.to('cuda') or use backend='cpu'")
     if backend in ("cuda", "gsplat") or (backend == "auto" and on_cuda and gsplat_available()):
-        rgb, alpha, depth, radii = render_gsplat(splats, camera, bg, degree, antialiased)
-        return RenderOutput(rgb, alpha, depth, radii, int((radii > 0).sum()), None, "gsplat")
+        rgb, alpha, depth, radii, means2d = render_gsplat(splats, camera, bg, degree, antialiased)
+        return RenderOutput(rgb, alpha, depth, radii, int((radii > 0).sum()), None, "gsplat", means2d)
     return _render_cpu(splats, camera, bg, degree, antialiased)
 
 
@@ -136,5 +140,5 @@ def _render_cpu(splats: Splats, camera: Camera, bg: Tensor, sh_degree: int, anti
     )
     return RenderOutput(
         out.rgb.to(device), out.alpha.to(device), out.depth.to(device), proj.radii.to(device),
-        int(np.count_nonzero(proj.radii.numpy())), out.n_blends, "cpu",
+        int(np.count_nonzero(proj.radii.numpy())), out.n_blends, "cpu", proj.means2d,
     )

@@ -19,7 +19,7 @@ def gsplat_available() -> bool:
 
 def render_gsplat(
     splats: Splats, camera: Camera, background: Tensor, sh_degree: int, antialiased: bool
-) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor | None]:
     """Render with gsplat on the splats' CUDA device.
 
     gsplat's depth mode "D" is the same alpha-weighted sum of view-space z as the CPU backend.
@@ -27,14 +27,16 @@ def render_gsplat(
     the reference's 3-sigma square, which changes only contributions below the 1/255 alpha floor.
 
     Returns:
-        rgb (H, W, 3), alpha (H, W), depth (H, W), radii (N,) int32 (0 where culled).
+        rgb (H, W, 3), alpha (H, W), depth (H, W), radii (N,) int32 (0 where culled), and gsplat's (1, N, 2)
+        projected means (None for zero splats), whose gradient densification reads.
     """
     device = splats.device
     if len(splats) == 0:  # gsplat's kernels are not written for zero Gaussians
         h, w = camera.height, camera.width
         bg = background.to(device=device, dtype=splats.dtype)
         zeros = torch.zeros(h, w, dtype=splats.dtype, device=device)
-        return bg.expand(h, w, 3).clone(), zeros, zeros.clone(), torch.zeros(0, dtype=torch.int32, device=device)
+        return (bg.expand(h, w, 3).clone(), zeros, zeros.clone(), torch.zeros(0, dtype=torch.int32, device=device),
+                None)
     from gsplat import rasterization
 
     dtype = torch.float32  # gsplat's kernels are float32-only
@@ -65,4 +67,4 @@ def render_gsplat(
         radii = radii.amax(-1)
     out_dtype = splats.dtype
     return (colors[0, ..., :3].to(out_dtype), alphas[0, ..., 0].to(out_dtype), colors[0, ..., 3].to(out_dtype),
-            radii.to(torch.int32))
+            radii.to(torch.int32), meta["means2d"])
