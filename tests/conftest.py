@@ -7,6 +7,8 @@ from pathlib import Path
 
 import pytest
 
+import splatfield  # noqa: F401  (first: its OpenMP wait policy must be set before torch loads libgomp)
+
 REPO = Path(__file__).resolve().parents[1]
 
 

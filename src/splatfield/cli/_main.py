@@ -24,6 +24,7 @@ from ..errors import SplatfieldError
 from . import collide as _collide  # noqa: F401
 from . import compress as _compress  # noqa: F401  (each command module registers its commands on `app`)
 from . import edit as _edit  # noqa: F401
+from . import fit as _fit  # noqa: F401
 from . import latent as _latent  # noqa: F401
 from . import scene as _scene  # noqa: F401
 from . import segment as _segment  # noqa: F401

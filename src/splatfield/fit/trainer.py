@@ -47,7 +47,7 @@ from .params import GaussianParameters
 from .strategy import StepInfo, Strategy
 
 SCENE_SCALE = 1.1  # the 3DGS scene extent: 1.1 x the camera radius, which the fitting frame makes 1
-LOG_COUNTS = ("relocated", "added", "cloned", "split", "pruned")
+LOG_COUNTS = ("relocated", "added", "cloned", "split", "pruned")  # strategy actions, summed between log rows
 
 
 class FitDivergedError(SplatfieldError):
@@ -138,10 +138,11 @@ def _check_resumable(saved: dict, config: FitConfig, dataset: Dataset, s: _Setup
 
 def _progress_bar(enabled: bool):
     from rich import progress as rp
+    from rich.console import Console
 
     return rp.Progress(rp.TextColumn("[bold]fit"), rp.BarColumn(), rp.MofNCompleteColumn(),
                        rp.TextColumn("{task.fields[info]}"), rp.TimeElapsedColumn(), rp.TimeRemainingColumn(),
-                       disable=not enabled)
+                       console=Console(stderr=True), disable=not enabled)
 
 
 def _write_run_files(out_dir: Path, config: FitConfig, dataset: Dataset, s: _Setup) -> None:
@@ -222,6 +223,7 @@ def fit(dataset: Dataset, config: FitConfig | None = None, out_dir: str | Path |
         save_checkpoint(out, step, tensors, meta, config.keep_checkpoints, [log] if log else [])
 
     s.images.preload(s.train)  # a bad photo fails now, not hours in
+    since_log: dict[str, int] = {}  # what the strategy did since the last log row
     bar = _progress_bar(progress)
     t0 = time.perf_counter() - elapsed_before
     with InterruptAtStepEnd() as interrupt, bar:
@@ -230,24 +232,29 @@ def fit(dataset: Dataset, config: FitConfig | None = None, out_dir: str | Path |
             if step % len(s.train) == 0:
                 order = torch.randperm(len(s.train), generator=generator)
             stats, counts = _train_step(params, strategy, s, step, int(order[step % len(s.train)]), generator)
+            for k, v in counts.items():
+                since_log[k] = since_log.get(k, 0) + v
             step += 1
             if on_step is not None:
                 on_step(stats)
             info = (f"loss {stats.loss:.4f}  PSNR {stats.psnr:.2f} dB  {stats.n_splats:,} splats  "
                     f"{stats.width}x{stats.height}")
             bar.update(task, completed=step, info=info)
-            if log is not None and (step % config.log_every == 0 or step == end):
+            interrupted = interrupt.pending  # read once: see splatfield.vae.train
+            commit = step % config.checkpoint_every == 0 or step == end or interrupted
+            # a checkpointed step is always logged: the counts summed since the last row are not checkpointed
+            if log is not None and (step % config.log_every == 0 or commit):
                 row = {"step": step, "loss": stats.loss, "psnr": stats.psnr, "n_splats": stats.n_splats,
                        "sh_degree": stats.sh_degree, "level": stats.level, "width": stats.width,
                        "height": stats.height, "lr_means": params.lr("means"),
-                       **{k: counts.get(k, 0) for k in LOG_COUNTS}, "test_psnr": "",
+                       **{k: since_log.get(k, 0) for k in LOG_COUNTS}, "test_psnr": "",
                        "forward_s": round(stats.forward_s, 5), "backward_s": round(stats.backward_s, 5),
                        "optim_s": round(stats.optim_s, 5), "elapsed_s": round(time.perf_counter() - t0, 3)}
                 if config.eval_every and s.test and step % config.eval_every == 0:
                     row["test_psnr"] = _test_psnr(params, s)
                 log.write(row)
-            interrupted = interrupt.pending  # read once: see splatfield.vae.train
-            if step % config.checkpoint_every == 0 or step == end or interrupted:
+                since_log = {}
+            if commit:
                 checkpoint()
             if interrupted:
                 raise KeyboardInterrupt
