@@ -37,7 +37,7 @@ def test_downscale_averages_areas_and_cameras_follow(tmp_path):
     images = ViewImages(_photo(tmp_path, arr), downscale=2)
     img = images.target(0, (0, 0, 0))
     assert img.shape == (2, 4, 3)
-    np.testing.assert_allclose(img.numpy(), 0.5, atol=1e-6)
+    np.testing.assert_allclose(img.numpy(), 0.5, atol=0.5 / 255)  # cached as 8-bit
     cam = images.camera(0)
     assert (cam.width, cam.height, cam.fx, cam.cx) == (4, 2, 4.0, 2.0)
     coarse = images.camera(0, level=1)

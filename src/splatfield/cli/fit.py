@@ -36,7 +36,7 @@ DataArgument = Annotated[Path, typer.Argument(
 DownscaleOption = Annotated[float | None, typer.Option(
     "--downscale", help="Train / evaluate at the photos' size divided by this.")]
 MaxSideOption = Annotated[int | None, typer.Option(
-    "--max-side", help="Train / evaluate with the longer side at most this many pixels (default 640).")]
+    "--max-side", help="Train / evaluate with the longer side at most this many pixels (default 512).")]
 TestEveryOption = Annotated[int, typer.Option(
     "--test-every", help="Hold out every k-th view (0, k, 2k, ...: the 3DGS convention); 0 holds out none.")]
 TestViewsOption = Annotated[str | None, typer.Option(
@@ -54,7 +54,8 @@ def _views(text: str | None) -> list[str] | None:
 def fit(
     data: DataArgument,
     out: Annotated[Path, typer.Argument(help="Output scene file (.ply, .spz, ...; the format from the extension).")],
-    iterations: Annotated[int, typer.Option("--iterations", help="Optimiser steps.")] = 7000,
+    iterations: Annotated[int | None, typer.Option(
+        "--iterations", help="Optimiser steps (default: 3000 on a CPU, 30000 on CUDA).")] = None,
     downscale: DownscaleOption = None,
     max_side: MaxSideOption = None,
     strategy: Annotated[StrategyName, typer.Option(
@@ -77,7 +78,7 @@ def fit(
 ) -> None:
     """Fit a 3DGS scene to posed photos; write it, with cameras.json, log.csv and report.md in the work folder.
 
-    Example: [bold]splatfield fit data/garden garden.ply --downscale 4 --iterations 7000[/bold]
+    Example: [bold]splatfield fit data/garden garden.ply --downscale 4 --iterations 3000[/bold]
     """
     from ..fit import FitConfig, load_dataset
     from ..fit import fit as fit_scene

@@ -16,8 +16,9 @@ STRATEGIES = ("auto", "mcmc", "default")
 DEVICES = ("auto", "cpu", "cuda")
 BACKGROUNDS = ("black", "white", "random")
 INITS = ("auto", "points", "random")
-# reference schedule lengths, for a run of REFERENCE_ITERATIONS steps
+# reference schedule lengths, for a run of REFERENCE_ITERATIONS steps (the default on CUDA)
 REFERENCE_ITERATIONS = 30_000
+CPU_ITERATIONS = 3000  # the default on a CPU: a capture at the default resolution fits in under 30 minutes here
 _REFINE_STOP = {"default": 15_000, "mcmc": 25_000}
 # fields that may change between an interrupted fit and its resumption without changing its path
 RUNTIME_FIELDS = ("checkpoint_every", "keep_checkpoints", "log_every", "eval_every")
@@ -27,9 +28,10 @@ RUNTIME_FIELDS = ("checkpoint_every", "keep_checkpoints", "log_every", "eval_eve
 class FitConfig:
     """A fit's settings; flat fields, so that each maps to one CLI option.
 
-    Resolution: ``downscale`` (divide the photos' size) or ``max_side`` (longest side in pixels, never
-    up); neither: ``max_side`` = :attr:`DEFAULT_MAX_SIDE`. Split: ``test_every`` (every k-th view held out,
-    0 for none) or ``test_views`` (names).
+    Length: ``iterations`` steps (None: :data:`CPU_ITERATIONS` on a CPU, 30,000 on CUDA; see
+    :meth:`resolved`). Resolution: ``downscale`` (divide the photos' size) or ``max_side`` (longest side in
+    pixels, never up); neither: ``max_side`` = :attr:`DEFAULT_MAX_SIDE`. Split: ``test_every`` (every k-th
+    view held out, 0 for none) or ``test_views`` (names).
 
     Optimiser (reference values): Adam, learning rates ``lr_means`` (times the scene scale, decayed
     exponentially to ``lr_means_final`` of it at the last step), ``lr_quats``, ``lr_scales``,
@@ -45,17 +47,19 @@ class FitConfig:
     and doubles at evenly spaced steps until ``coarse_until`` x ``iterations``, full resolution after.
 
     Start: ``init`` "points" (the sparse points), "random" (``init_splats`` Gaussians sampled in the
-    cameras' visual hull) or "auto" (points when the dataset has them). ``background``: "black", "white",
-    "random" (a new colour each step, for photos with alpha) or "r,g,b" in [0, 1].
+    cameras' visual hull) or "auto" (points when the dataset has them); with MCMC and ``init_top_up``, fewer
+    sparse points than ``init_splats`` are topped up with random ones in the points' robust bounds.
+    ``background``: "black", "white", "random" (a new colour each step, for photos with alpha) or "r,g,b" in
+    [0, 1].
 
     Run: ``seed``; ``device`` "auto" (CUDA with gsplat when present), "cpu" or "cuda";
     ``checkpoint_every`` / ``keep_checkpoints``; ``log_every``; ``eval_every`` (test-split PSNR during the
     fit; 0: only at the end).
     """
 
-    DEFAULT_MAX_SIDE = 640
+    DEFAULT_MAX_SIDE = 512
 
-    iterations: int = 7000
+    iterations: int | None = None
     downscale: float | None = None
     max_side: int | None = None
     test_every: int = 8
@@ -86,6 +90,7 @@ class FitConfig:
 
     init: str = "auto"
     init_splats: int = 30_000
+    init_top_up: bool = True
 
     seed: int = 0
     device: str = "auto"
@@ -100,7 +105,7 @@ class FitConfig:
             if not ok:
                 raise ValueError(what)
 
-        need(self.iterations >= 1, f"iterations must be >= 1, got {self.iterations}")
+        need(self.iterations is None or self.iterations >= 1, f"iterations must be >= 1, got {self.iterations}")
         need(self.downscale is None or self.max_side is None, "give downscale or max_side, not both")
         need(self.strategy in STRATEGIES, f"strategy must be one of {', '.join(STRATEGIES)}, got {self.strategy!r}")
         need(self.device in DEVICES, f"device must be one of {', '.join(DEVICES)}, got {self.device!r}")
@@ -123,6 +128,14 @@ class FitConfig:
             self.test_views = [str(v) for v in self.test_views]
 
     # ------------------------------------------------------------------ derived settings
+    def resolved(self, device: torch.device) -> FitConfig:
+        """This config with the device's defaults filled in: ``iterations`` (:data:`CPU_ITERATIONS` on a CPU,
+        the reference's 30,000 on CUDA) and ``strategy`` (MCMC on a CPU, default on CUDA)."""
+        iterations = self.iterations
+        if iterations is None:
+            iterations = REFERENCE_ITERATIONS if device.type == "cuda" else CPU_ITERATIONS
+        return dataclasses.replace(self, iterations=iterations, strategy=self.resolved_strategy(device))
+
     def resolved_device(self) -> torch.device:
         if self.device == "auto":
             from ..render._gsplat import gsplat_available

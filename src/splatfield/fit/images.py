@@ -4,6 +4,8 @@ Convention:
     - Images are float32 (H, W, 3) tensors in [0, 1], channel last as the renderer outputs them.
     - A photo with an alpha channel is kept premultiplied (colour x alpha) with its alpha, so that
       downscaling averages it correctly; its target is ``premultiplied + (1 - alpha) * background``.
+    - The cache holds the training resolution as 8-bit (a quarter of float32's memory: 300 photos at 640x427
+      take 0.25 GB) and the coarser levels, which are small, as float32.
     - Level ``l`` halves the training resolution ``l`` times (area averaging); its camera is the training
       camera resized to that image size, so both cover the same field of view.
 """
@@ -63,8 +65,13 @@ def _area_resize(image: Tensor, width: int, height: int) -> Tensor:
 
 @dataclass
 class _Entry:
-    rgb: Tensor  # (H, W, 3) float32, premultiplied when alpha is not None
-    alpha: Tensor | None  # (H, W) float32
+    rgb: Tensor  # (H, W, 3) uint8 at level 0, else float32; premultiplied when alpha is not None
+    alpha: Tensor | None  # (H, W), the same dtype
+
+    def floats(self) -> tuple[Tensor, Tensor | None]:
+        if self.rgb.dtype != torch.uint8:
+            return self.rgb, self.alpha
+        return self.rgb.float() / 255, None if self.alpha is None else self.alpha.float() / 255
 
 
 class ViewImages:
@@ -107,7 +114,7 @@ class ViewImages:
         if has_alpha:
             alpha = img[..., 3:]
             img = torch.cat([img[..., :3] * alpha, alpha], -1)
-        img = _area_resize(img, cam.width, cam.height)
+        img = (_area_resize(img, cam.width, cam.height) * 255).round().to(torch.uint8)
         return _Entry(img[..., :3].contiguous(), img[..., 3].contiguous() if has_alpha else None)
 
     def _entry(self, i: int, level: int) -> _Entry:
@@ -116,10 +123,10 @@ class ViewImages:
             if level == 0:
                 self._cache[key] = self._read(i)
             else:
-                base = self._entry(i, 0)
+                rgb, alpha = self._entry(i, 0).floats()
                 w, h = level_size(self.cameras[i].width, self.cameras[i].height, level)
-                alpha = None if base.alpha is None else _area_resize(base.alpha[..., None], w, h)[..., 0]
-                self._cache[key] = _Entry(_area_resize(base.rgb, w, h), alpha)
+                alpha = None if alpha is None else _area_resize(alpha[..., None], w, h)[..., 0]
+                self._cache[key] = _Entry(_area_resize(rgb, w, h), alpha)
         return self._cache[key]
 
     def has_alpha(self, i: int) -> bool:
@@ -127,15 +134,15 @@ class ViewImages:
 
     def target(self, i: int, background: Sequence[float] | Tensor, level: int = 0) -> Tensor:
         """View ``i``'s photo at ``level`` over ``background`` (which only shows through an alpha channel)."""
-        e = self._entry(i, level)
-        if e.alpha is None:
-            return e.rgb
+        rgb, alpha = self._entry(i, level).floats()
+        if alpha is None:
+            return rgb
         bg = torch.as_tensor(background, dtype=torch.float32)
-        return e.rgb + (1 - e.alpha)[..., None] * bg
+        return rgb + (1 - alpha)[..., None] * bg
 
     def alpha(self, i: int, level: int = 0) -> Tensor | None:
         """View ``i``'s alpha at ``level`` (None for a photo without one)."""
-        return self._entry(i, level).alpha
+        return self._entry(i, level).floats()[1]
 
     def preload(self, indices: Sequence[int], levels: Sequence[int] = (0,)) -> None:
         """Read (and cache) the given views now, e.g. to fail on a bad photo before a long run starts."""

@@ -128,18 +128,24 @@ def _grid(lo: np.ndarray, hi: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarra
 
 
 def visual_hull_points(cameras: Sequence[Camera], n: int, generator: torch.Generator,
-                       masks: Sequence[np.ndarray] | None = None, resolution: int = 64) -> np.ndarray:
+                       masks: Sequence[np.ndarray] | None = None, resolution: int = 64,
+                       box: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """``n`` points sampled uniformly in the visual hull of ``cameras`` (see :func:`_carve`), carved twice: over
-    a box of the cameras' size about the point they look at, then finer over the box of what survived.
+    ``box`` (default: a box of the cameras' size about the point they look at), then finer over the box of what
+    survived.
 
     Args:
         cameras: views in the fitting frame.
         masks: per view an (H, W) bool foreground at the camera's resolution, or None (frustums only).
+        box: (lo, hi) corners of the region to sample.
     """
-    centres = np.stack([c.center for c in cameras])
-    centre = look_at_centre(cameras)
-    half = max(float(np.linalg.norm(centres - centre, axis=1).max()), 1e-6)
-    lo, hi = centre - half, centre + half
+    if box is None:
+        centres = np.stack([c.center for c in cameras])
+        centre = look_at_centre(cameras)
+        half = max(float(np.linalg.norm(centres - centre, axis=1).max()), 1e-6)
+        lo, hi = centre - half, centre + half
+    else:
+        lo, hi = (np.asarray(v, dtype=np.float64) for v in box)
     kept = np.zeros((0, 3))
     for _ in range(2):
         pts, cell = _grid(lo, hi, resolution)
@@ -153,6 +159,14 @@ def visual_hull_points(cameras: Sequence[Camera], n: int, generator: torch.Gener
     pick = torch.randint(len(kept), (n,), generator=generator).numpy()
     jitter = torch.rand(n, 3, generator=generator, dtype=torch.float64).numpy() - 0.5
     return kept[pick] + jitter * kept_cell
+
+
+def points_box(xyz: np.ndarray, quantile: float = 0.02, pad: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
+    """The robust bounds of sparse points (``quantile`` .. 1 - ``quantile`` per axis), grown by ``pad`` of their
+    size on every side: where SfM found the scene, without its stray points."""
+    lo, hi = np.quantile(xyz, quantile, axis=0), np.quantile(xyz, 1 - quantile, axis=0)
+    grow = pad * np.maximum(hi - lo, 1e-9)
+    return lo - grow, hi + grow
 
 
 def photo_colours(pts: np.ndarray, images: ViewImages, views: Sequence[int], cameras: Sequence[Camera],

@@ -22,6 +22,7 @@ from .images import ViewImages
 from .init import WorldFrame
 
 MAX_SHOWN_VIEWS = 8
+MAX_TRAIN_SCORED = 30  # training views scored at the end (evenly spaced): the training PSNR, not a test
 
 
 def _read_log(path: Path) -> list[dict[str, str]]:
@@ -73,7 +74,11 @@ def write_outputs(out: Path, dataset: Dataset, images: ViewImages, frame: WorldF
     returns what ``eval.json`` holds."""
     names = [c.name for c in dataset.cameras]
     results: dict[str, EvalResult] = {}
-    for split, views in (("test", test), ("train", train)):
+    if len(train) > MAX_TRAIN_SCORED:
+        train_scored = [train[int(k)] for k in np.linspace(0, len(train) - 1, MAX_TRAIN_SCORED).round()]
+    else:
+        train_scored = list(train)
+    for split, views in (("test", test), ("train", train_scored)):
         if views:
             pairs = render_views(splats, images, frame, views, background)
             results[split] = score_views(pairs, [names[i] for i in views], split, keep_images=split == "test")
@@ -99,7 +104,8 @@ def write_outputs(out: Path, dataset: Dataset, images: ViewImages, frame: WorldF
         "| split | views | PSNR (dB) | SSIM | LPIPS |", "|---|---|---|---|---|",
     ]
     for split, r in results.items():
-        lines.append(f"| {split} | {len(r.views)} | {_fmt(r.psnr, 2)} | {_fmt(r.ssim, 4)} | {_fmt(r.lpips, 4)} |")
+        shown = f"{len(r.views)} of {len(train)}" if split == "train" and len(r.views) < len(train) else len(r.views)
+        lines.append(f"| {split} | {shown} | {_fmt(r.psnr, 2)} | {_fmt(r.ssim, 4)} | {_fmt(r.lpips, 4)} |")
     lines += ["", "Time per step at full training resolution (mean of the logged steps): "
               f"render and loss {shares['forward_s']:.3f} s, backward {shares['backward_s']:.3f} s, "
               f"optimiser and densification {shares['optim_s']:.3f} s.", ""]

@@ -37,12 +37,10 @@ def ring_cameras(splats: Splats, n: int, width: int, height: int, elevations: Se
 
 
 def sparse_points(splats: Splats, n: int, noise: float, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """(n, 3) "structure from motion" points: centres of opaque splats drawn at random, moved by Gaussian noise of
-    ``noise`` times the scene's size, with their DC colours as uint8."""
+    """(n, 3) "structure from motion" points: centres of splats drawn in proportion to their opacity (SfM finds
+    what is seen), moved by Gaussian noise of ``noise`` times the scene's size, with their DC colours as uint8."""
     g = torch.Generator().manual_seed(seed)
-    opaque = torch.nonzero(splats.opacities > 0.5).flatten()
-    pool = opaque if len(opaque) else torch.arange(len(splats))
-    pick = pool[torch.randint(len(pool), (n,), generator=g)]
+    pick = torch.multinomial(splats.opacities.double().clamp_min(1e-6), n, replacement=True, generator=g)
     means = splats.means[pick].double()
     size = float((means.amax(0) - means.amin(0)).norm())
     xyz = means + torch.randn(means.shape, generator=g, dtype=torch.float64) * noise * size

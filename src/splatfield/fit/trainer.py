@@ -42,7 +42,7 @@ from .checkpoint import load_checkpoint, save_checkpoint
 from .config import RUNTIME_FIELDS, FitConfig
 from .dataset import Dataset, split_views
 from .images import ViewImages, uniform_background
-from .init import WorldFrame, initial_splats, photo_colours, silhouette_masks, visual_hull_points
+from .init import WorldFrame, initial_splats, photo_colours, points_box, silhouette_masks, visual_hull_points
 from .params import GaussianParameters
 from .strategy import StepInfo, Strategy
 
@@ -108,6 +108,13 @@ def _initial_tensors(dataset: Dataset, s: _Setup, strategy: Strategy, generator:
         if budget is not None and len(means) > budget:
             keep = torch.randperm(len(means), generator=generator)[:budget].sort().values.numpy()
             means, colours = means[keep], colours[keep]
+        top_up = config.init_splats - len(means) if budget is not None and config.init_top_up else 0
+        if top_up > 0:  # MCMC fills its budget by copying: start it with enough Gaussians where SfM found the scene
+            cams = [s.frame.camera(s.images.camera(i)) for i in s.train]
+            extra = visual_hull_points(cams, min(top_up, budget - len(means)), generator, box=points_box(means))
+            ref = s.background or (0.0, 0.0, 0.0)
+            means = np.concatenate([means, extra])
+            colours = np.concatenate([colours, photo_colours(extra, s.images, s.train, cams, ref)])
     else:
         n = config.init_splats if budget is None else min(config.init_splats, budget)
         cams = [s.frame.camera(s.images.camera(i)) for i in s.train]
@@ -161,7 +168,8 @@ def fit(dataset: Dataset, config: FitConfig | None = None, out_dir: str | Path |
 
     Args:
         dataset: posed photos (:func:`splatfield.fit.load_dataset`).
-        config: the settings (defaults: :class:`FitConfig`).
+        config: the settings (defaults: :class:`FitConfig`; the device's defaults are filled in, see
+            :meth:`FitConfig.resolved`).
         out_dir: where logs, checkpoints, the evaluation and the report go (module docstring); None keeps
             nothing (no checkpoints, no report).
         progress: show a progress bar with loss, PSNR and splat count.
@@ -178,6 +186,7 @@ def fit(dataset: Dataset, config: FitConfig | None = None, out_dir: str | Path |
         FitDivergedError: the loss became NaN or infinite.
     """
     config = config or FitConfig()
+    config = config.resolved(config.resolved_device())
     s = _setup(dataset, config)
     strategy = config.make_strategy(s.device, SCENE_SCALE)
     generator = torch.Generator().manual_seed(config.seed)
