@@ -91,7 +91,7 @@ def run_bar(name: str) -> None:
 
 # ---------------------------------------------------------------------------------------------- steps
 def _step_times(n: int, width: int, height: int, threads: int, steps: int = 12, warm: int = 4) -> dict:
-    """Mean seconds of the render (+ loss), backward and optimiser (+ MCMC) phases of fitting steps taken from a
+    """Mean seconds of the render (+ loss), backward and optimiser (+ densification) phases of fitting steps from a
     capture-like scene of ``n`` splats (the state of a fit late in training), at SH degree 3."""
     import numba
     import torch
@@ -117,7 +117,7 @@ def _step_times(n: int, width: int, height: int, threads: int, steps: int = 12, 
                "opacity_logits": local.opacity_logits.clamp(-20, 20), "sh_dc": local.sh[:, :1],
                "sh_rest": local.sh[:, 1:]}
     params = GaussianParameters(tensors, T._lrs(config))
-    strategy = config.make_strategy(torch.device("cpu"), T.SCENE_SCALE)
+    strategy = config.make_strategy(T.SCENE_SCALE)
     g = torch.Generator().manual_seed(0)
     before = numba.get_num_threads()
     numba.set_num_threads(threads)
@@ -196,9 +196,9 @@ def report() -> str:
     else:
         lines += [f"`python benchmarks/bench_fit.py steps` ({steps['date']}, {steps['machine']}; numba "
                   f"{steps['numba_threads']} threads, torch {steps['torch_threads']}). One fitting step (render + "
-                  "L1/SSIM loss, backward, Adam + MCMC noise) from a capture-like scene of N splats at SH degree 3, "
-                  "mean of 8 steps after 4 warm-up steps; 'one thread' runs the same step with "
-                  "`numba.set_num_threads(1)`.", "",
+                  "L1/SSIM loss, backward, Adam + the default strategy's gradient statistics) from a capture-like "
+                  "scene of N splats at SH degree 3, mean of 8 steps after 4 warm-up steps; 'one thread' runs the "
+                  "same step with `numba.set_num_threads(1)`.", "",
                   "| image | splats | render + loss s | backward s | optimiser s | step s | step s, rasteriser on 1 "
                   "thread | speed-up | load |", "|---|---|---|---|---|---|---|---|---|"]
         for row in steps["rows"]:

@@ -117,3 +117,16 @@ def test_opacity_reset_clamps_and_forgets_moments():
     ops.reset_opacity(params, 0.01)
     torch.testing.assert_close(torch.sigmoid(params["opacity_logits"].detach()), torch.full((3,), 0.01))
     assert float(params.optimizer.state[params["opacity_logits"]]["exp_avg"].abs().sum()) == 0
+
+
+def test_default_strategy_densifies_the_highest_gradients_up_to_its_budget():
+    params = _params(6)
+    with torch.no_grad():
+        params["log_scales"][:] = math.log(0.005)
+    strategy = DefaultStrategy(refine_start=0, refine_every=1, reset_every=10**6, max_splats=8)
+    grad = torch.tensor([[1e-3, 0], [5e-3, 0], [2e-3, 0], [4e-3, 0], [0, 0], [3e-3, 0]])
+    done = strategy.after_step(params, 1, StepInfo(grad, torch.ones(6), 64, 64, 1e-4),
+                               torch.Generator().manual_seed(0))
+    assert done["cloned"] == 2 and len(params) == 8
+    # the clones are copies of the two highest-gradient Gaussians, rows 1 and 3
+    torch.testing.assert_close(params["means"].detach()[6:], params["means"].detach()[[1, 3]])

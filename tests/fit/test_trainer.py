@@ -68,12 +68,14 @@ def dataset_root(tmp_path_factory):
     return root
 
 
-def test_resume_after_sigkill_equals_an_uninterrupted_fit(tmp_path, dataset_root):
-    config = FitConfig(**CONFIG)
+@pytest.mark.parametrize("strategy", ["default", "mcmc"])
+def test_resume_after_sigkill_equals_an_uninterrupted_fit(tmp_path, dataset_root, strategy):
+    settings = {**CONFIG, "strategy": strategy}
+    config = FitConfig(**settings)
     ds = load_dataset(dataset_root)
     whole = fit(ds, config, tmp_path / "whole", progress=False)
 
-    script = KILLER.format(config=repr(CONFIG), kill_at=47)
+    script = KILLER.format(config=repr(settings), kill_at=47)
     env = {**os.environ, "PYTHONPATH": str(REPO / "src")}
     run = subprocess.run([sys.executable, "-c", script, str(dataset_root), str(tmp_path / "killed")], env=env,
                          capture_output=True, text=True)
@@ -103,7 +105,7 @@ def test_resume_needs_the_same_config(tmp_path, dataset_root):
 
 def test_mcmc_fit_keeps_the_budget_and_logs_it(tmp_path, dataset_root):
     ds = load_dataset(dataset_root)
-    config = FitConfig(**{**CONFIG, "max_splats": 230, "init": "random", "init_splats": 200})
+    config = FitConfig(**{**CONFIG, "strategy": "mcmc", "max_splats": 230, "init": "random", "init_splats": 200})
     counts = []
     fitted = fit(ds, config, tmp_path, progress=False, on_step=lambda s: counts.append(s.n_splats))
     assert counts[0] == 200 and max(counts) == 230 == len(fitted)

@@ -59,9 +59,11 @@ def fit(
     downscale: DownscaleOption = None,
     max_side: MaxSideOption = None,
     strategy: Annotated[StrategyName, typer.Option(
-        "--strategy", help="Densification: mcmc (a fixed budget), default (clone / split / prune), or auto (mcmc "
-                           "on the CPU, default on CUDA).")] = StrategyName.auto,
-    max_splats: Annotated[int, typer.Option("--max-splats", help="The MCMC budget of Gaussians.")] = 100_000,
+        "--strategy", help="Densification: default (clone / split / prune, graphdeco's), mcmc (3DGS as MCMC), or "
+                           "auto (default: it did better on the validation scenes).")] = StrategyName.auto,
+    max_splats: Annotated[int, typer.Option(
+        "--max-splats", help="The budget of Gaussians (MCMC grows to it; default densification stops at it).")]
+    = 100_000,
     test_every: TestEveryOption = 8,
     test_views: TestViewsOption = None,
     background: BackgroundOption = "black",

@@ -38,8 +38,9 @@ class FitConfig:
     ``lr_opacities``, ``lr_sh_dc`` and ``lr_sh_rest``; loss (1 - ``ssim_weight``) L1 + ``ssim_weight``
     (1 - SSIM); the SH degree rises by one every ``sh_interval`` steps up to ``sh_degree``.
 
-    Densification: ``strategy`` "mcmc" (budget ``max_splats``, grown by ``mcmc_growth`` per refinement),
-    "default" (clone / split / prune / reset) or "auto" (MCMC on the CPU, default on CUDA);
+    Densification: ``strategy`` "default" (clone / split / prune / reset, at most ``max_splats``), "mcmc"
+    (budget ``max_splats``, grown by ``mcmc_growth`` per refinement) or "auto" (default; see
+    :meth:`resolved_strategy`);
     ``refine_start`` / ``refine_every``; ``refine_stop`` None scales the reference's (15k of 30k steps for
     default, 25k for MCMC) to ``iterations``; ``reset_every`` (default strategy's opacity reset).
 
@@ -130,11 +131,11 @@ class FitConfig:
     # ------------------------------------------------------------------ derived settings
     def resolved(self, device: torch.device) -> FitConfig:
         """This config with the device's defaults filled in: ``iterations`` (:data:`CPU_ITERATIONS` on a CPU,
-        the reference's 30,000 on CUDA) and ``strategy`` (MCMC on a CPU, default on CUDA)."""
+        the reference's 30,000 on CUDA) and ``strategy``."""
         iterations = self.iterations
         if iterations is None:
             iterations = REFERENCE_ITERATIONS if device.type == "cuda" else CPU_ITERATIONS
-        return dataclasses.replace(self, iterations=iterations, strategy=self.resolved_strategy(device))
+        return dataclasses.replace(self, iterations=iterations, strategy=self.resolved_strategy())
 
     def resolved_device(self) -> torch.device:
         if self.device == "auto":
@@ -145,10 +146,10 @@ class FitConfig:
             raise ValueError("device 'cuda' asked for, but torch sees no CUDA device")
         return torch.device(self.device)
 
-    def resolved_strategy(self, device: torch.device) -> str:
-        if self.strategy != "auto":
-            return self.strategy
-        return "default" if device.type == "cuda" else "mcmc"
+    def resolved_strategy(self) -> str:
+        """"auto" is the default strategy on every device: on the validation scenes, at 3000 steps on a CPU, it
+        beat MCMC in held-out PSNR by 1.3 and 3.4 dB in half the time (docs/FIT.md, Validation)."""
+        return "default" if self.strategy == "auto" else self.strategy
 
     def resolution(self) -> tuple[float | None, int | None]:
         """(downscale, max_side) with the default applied."""
@@ -169,8 +170,8 @@ class FitConfig:
             raise ValueError(f"background must be black, white, random or r,g,b in [0, 1], got {self.background!r}")
         return vals  # type: ignore[return-value]
 
-    def make_strategy(self, device: torch.device, scene_scale: float) -> Strategy:
-        name = self.resolved_strategy(device)
+    def make_strategy(self, scene_scale: float) -> Strategy:
+        name = self.resolved_strategy()
         stop = self.refine_stop
         if stop is None:
             stop = round(_REFINE_STOP[name] * self.iterations / REFERENCE_ITERATIONS)
@@ -178,7 +179,8 @@ class FitConfig:
             return MCMCStrategy(max_splats=self.max_splats, growth=self.mcmc_growth, refine_start=self.refine_start,
                                 refine_stop=stop, refine_every=self.refine_every)
         return DefaultStrategy(scene_scale=scene_scale, refine_start=self.refine_start, refine_stop=stop,
-                               refine_every=self.refine_every, reset_every=self.reset_every)
+                               refine_every=self.refine_every, reset_every=self.reset_every,
+                               max_splats=self.max_splats)
 
     def level(self, step: int) -> int:
         """The coarse-to-fine level (0: full training resolution) of ``step``."""

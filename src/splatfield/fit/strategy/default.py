@@ -31,6 +31,8 @@ class DefaultStrategy(Strategy):
             with ``s % refine_every == 0``.
         reset_every: opacities are clamped to 2 x ``prune_opacity`` every this many steps (before
             ``refine_stop``).
+        max_splats: a budget (None: none): when more Gaussians qualify than it leaves room for, those with the
+            highest gradients are densified.
     """
 
     scene_scale: float = 1.0
@@ -42,6 +44,7 @@ class DefaultStrategy(Strategy):
     refine_stop: int = 15_000
     refine_every: int = 100
     reset_every: int = 3000
+    max_splats: int | None = None
 
     name = "default"
     needs_means2d_grad = True
@@ -79,6 +82,11 @@ class DefaultStrategy(Strategy):
         device = params["means"].device
         grads = (self._grad / self._count.clamp_min(1)).to(device)
         high = grads > self.grow_grad2d
+        room = len(params) if self.max_splats is None else max(self.max_splats - len(params), 0)
+        if int(high.sum()) > room:  # each clone or split adds one Gaussian
+            keep = torch.topk(torch.where(high, grads, -1.0), room).indices
+            high = torch.zeros_like(high)
+            high[keep] = True
         size = params["log_scales"].detach().exp().amax(-1)
         small = size <= self.grow_scale3d * self.scene_scale
         n_clone = ops.duplicate(params, high & small)
