@@ -5,9 +5,10 @@ rasteriser on every core and on one thread.
 Usage: python benchmarks/bench_fit.py [PART ...] [--report-only]   (parts: steps, temple, figurine; default all)
 
 Each part's results go to docs/fit/results.json (a part rerun replaces only its own entry), its figures to
-docs/fit/; docs/FIT.md is rebuilt from every result present and printed. The bar scenes are evaluation data:
-no setting was chosen on them (benchmarks/fit_validation.py holds the validation runs). Timings are wall times
-on a machine shared with other developers: the load average beside each says how shared.
+docs/fit/; the section between docs/FIT.md's bench_fit markers is rebuilt from every result present and
+printed. The bar scenes are evaluation data: no setting was chosen on them (benchmarks/fit_validation.py holds
+the validation runs). Timings are wall times on a machine shared with other developers: the load average
+beside each says how shared.
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ BARS = {
     "figurine": {"data": "multiview/figurine_colmap", "args": ["--downscale", "4"], "minutes": 30,
                  "psnr": 20.0, "lpips": None, "title": "figurine_colmap at a quarter of its resolution"},
 }
+BEGIN, END = "<!-- bench_fit:begin -->", "<!-- bench_fit:end -->"
 STEP_SIZES = ((320, 240), (640, 480))
 STEP_SPLATS = (50_000, 200_000)
 
@@ -154,15 +156,13 @@ def _verdict(ok: bool) -> str:
 
 def report() -> str:
     results = _load()
-    lines = ["# Fitting scenes from posed photos", "",
-             "`splatfield fit DATA OUT.ply` fits a 3DGS scene on every core of the CPU (numba rasteriser) or on CUDA "
-             "with gsplat; `splatfield eval SCENE DATA` scores it against the photos (PSNR / SSIM / LPIPS per view "
-             "and mean). Library: `splatfield.fit.fit(dataset, config)` and `splatfield.fit.evaluate(...)`. "
-             "Everything below comes from `python benchmarks/bench_fit.py`; the defaults were chosen on generated "
-             "validation scenes (`benchmarks/fit_validation.py`, section *Validation*), never on the bar scenes.", ""]
+    lines = ["## Results", "",
+             "Everything in this section comes from `python benchmarks/bench_fit.py` (it rewrites the section). The "
+             "bar scenes are evaluation data: the defaults were chosen on generated validation scenes "
+             "(`benchmarks/fit_validation.py`, *Validation* below), never on them.", ""]
     for name, bar in BARS.items():
         r = results.get(name)
-        lines += [f"## {bar['title']}", ""]
+        lines += [f"### {bar['title']}", ""]
         if r is None:
             lines += ["Not measured yet (`python benchmarks/bench_fit.py " + name + "`).", ""]
             continue
@@ -190,7 +190,7 @@ def report() -> str:
                   f"![curves](fit/{name}_curves.png)", "", f"![test views](fit/{name}_test_views.png)", ""]
         lines += ["Held-out views: " + ", ".join(f"{v['name']} {v['psnr']:.2f} dB" for v in test["views"]) + ".", ""]
     steps = results.get("steps")
-    lines += ["## Time per step", ""]
+    lines += ["### Time per step", ""]
     if steps is None:
         lines += ["Not measured yet (`python benchmarks/bench_fit.py steps`).", ""]
     else:
@@ -209,22 +209,31 @@ def report() -> str:
         lines.append("")
     validation = DOCS / "fit" / "validation.md"
     if validation.is_file():
-        lines += [validation.read_text().strip(), ""]
+        lines += [validation.read_text().strip().replace("## Validation", "### Validation", 1), ""]
     return "\n".join(lines)
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("parts", nargs="*", choices=["steps", *BARS], default=[])
+    # no `choices`: argparse checks an empty `nargs="*"` list against them and refuses it
+    p.add_argument("parts", nargs="*", help="steps, " + ", ".join(BARS) + " (default: all)")
     p.add_argument("--report-only", action="store_true")
     a = p.parse_args()
+    unknown = set(a.parts) - {"steps", *BARS}
+    if unknown:
+        p.error(f"unknown parts {sorted(unknown)}; parts: steps, {', '.join(BARS)}")
     sys.path.insert(0, str(HERE))
     FIGS.mkdir(parents=True, exist_ok=True)
     if not a.report_only:
         for part in a.parts or ["steps", *BARS]:
             run_steps() if part == "steps" else run_bar(part)
     text = report()
-    (DOCS / "FIT.md").write_text(text + "\n")
+    doc = DOCS / "FIT.md"
+    before, rest = doc.read_text().split(BEGIN, 1)
+    _, after = rest.split(END, 1)
+    tmp = doc.with_suffix(".tmp")
+    tmp.write_text(f"{before}{BEGIN}\n{text}\n{END}{after}")
+    tmp.replace(doc)
     print(text)
 
 
