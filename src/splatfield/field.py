@@ -478,6 +478,53 @@ def _normal_equations(basis_t: np.ndarray, values_t: np.ndarray, k: int, ridge: 
         gram[a, a] += ridge
 
 
+@njit(cache=True, inline="always")
+def _whitened_direction(x0: float, x1: float, x2: float, rot: np.ndarray, clamped: np.ndarray
+                        ) -> tuple[float, float, float]:
+    """Unit direction of point (x0, x1, x2): its coordinates along the axes ``rot`` divided by the clamped
+    extents ``clamped``, turned back into the world frame and normalised (the colour direction of the field)."""
+    w0 = (x0 * rot[0, 0] + x1 * rot[1, 0] + x2 * rot[2, 0]) / clamped[0]
+    w1 = (x0 * rot[0, 1] + x1 * rot[1, 1] + x2 * rot[2, 1]) / clamped[1]
+    w2 = (x0 * rot[0, 2] + x1 * rot[1, 2] + x2 * rot[2, 2]) / clamped[2]
+    dx = w0 * rot[0, 0] + w1 * rot[0, 1] + w2 * rot[0, 2]
+    dy = w0 * rot[1, 0] + w1 * rot[1, 1] + w2 * rot[1, 2]
+    dz = w0 * rot[2, 0] + w1 * rot[2, 1] + w2 * rot[2, 2]
+    nrm = max(math.sqrt(dx * dx + dy * dy + dz * dz), _NORMALIZE_EPS)
+    return dx / nrm, dy / nrm, dz / nrm
+
+
+@njit(cache=True)
+def _axes_and_clamped_extents(x: np.ndarray, floor: float, mom: np.ndarray, rot: np.ndarray, ext2: np.ndarray,
+                              clamped: np.ndarray) -> None:
+    """Canonical principal axes ``rot`` of cloud ``x`` (P, 3), squared extents ``ext2`` and the extents
+    clamped at ``floor`` of the largest one (``clamped``, used for directions only), in place."""
+    _second_moment(x, mom)
+    _sym3_eigvecs(mom, rot)
+    _polish_axes(x, rot)
+    _canonical_axes(x, rot, ext2)
+    for k in range(3):
+        clamped[k] = math.sqrt(max(ext2[k], _TINY64))
+    for k in range(3):
+        clamped[k] = max(clamped[k], floor * clamped[0])
+
+
+@njit(parallel=True, cache=True)
+def _directions_kernel(points: np.ndarray, floor: float, dirs: np.ndarray) -> None:
+    """(N, P, 3) points (float32 or float64) -> (N, P, 3) float64 colour directions, as :func:`invert` finds them."""
+    n, p = points.shape[0], points.shape[1]
+    for block in prange((n + _BLOCK - 1) // _BLOCK):
+        mom = np.empty((3, 3))
+        rot = np.empty((3, 3))
+        ext2 = np.empty(3)
+        clamped = np.empty(3)
+        for i in range(block * _BLOCK, min(n, (block + 1) * _BLOCK)):
+            x = points[i]
+            _axes_and_clamped_extents(x, floor, mom, rot, ext2, clamped)
+            for j in range(p):
+                dirs[i, j, 0], dirs[i, j, 1], dirs[i, j, 2] = _whitened_direction(
+                    float(x[j, 0]), float(x[j, 1]), float(x[j, 2]), rot, clamped)
+
+
 @njit(parallel=True, cache=True)
 def _invert_kernel(points: np.ndarray, colors: np.ndarray, floor: float, n_coeffs: int, ridge: float,
                    rots: np.ndarray, log_ext: np.ndarray, sh: np.ndarray, finite: np.ndarray) -> None:
@@ -499,29 +546,15 @@ def _invert_kernel(points: np.ndarray, colors: np.ndarray, floor: float, n_coeff
         rhs = np.empty((16, 3))
         for i in range(block * _BLOCK, min(n, (block + 1) * _BLOCK)):
             x = points[i]
-            _second_moment(x, mom)
-            _sym3_eigvecs(mom, rot)
-            _polish_axes(x, rot)
-            _canonical_axes(x, rot, ext2)
+            _axes_and_clamped_extents(x, floor, mom, rot, ext2, clamped)
             for k in range(3):
-                e = math.sqrt(max(ext2[k], _TINY64))
-                log_ext[i, k] = math.log(e)
-                clamped[k] = e
-            for k in range(3):
-                clamped[k] = max(clamped[k], floor * clamped[0])
+                log_ext[i, k] = math.log(math.sqrt(max(ext2[k], _TINY64)))
             nonfinite = 0.0  # x * 0 is 0 for finite x and NaN for NaN / +-inf
             for j in range(p):
                 x0, x1, x2 = float(x[j, 0]), float(x[j, 1]), float(x[j, 2])
                 nonfinite += x0 * 0.0 + x1 * 0.0 + x2 * 0.0
-                # whitened coordinates along the axes, turned back into the world frame
-                w0 = (x0 * rot[0, 0] + x1 * rot[1, 0] + x2 * rot[2, 0]) / clamped[0]
-                w1 = (x0 * rot[0, 1] + x1 * rot[1, 1] + x2 * rot[2, 1]) / clamped[1]
-                w2 = (x0 * rot[0, 2] + x1 * rot[1, 2] + x2 * rot[2, 2]) / clamped[2]
-                dx = w0 * rot[0, 0] + w1 * rot[0, 1] + w2 * rot[0, 2]
-                dy = w0 * rot[1, 0] + w1 * rot[1, 1] + w2 * rot[1, 2]
-                dz = w0 * rot[2, 0] + w1 * rot[2, 1] + w2 * rot[2, 2]
-                nrm = max(math.sqrt(dx * dx + dy * dy + dz * dz), _NORMALIZE_EPS)
-                sh_basis_into(dx / nrm, dy / nrm, dz / nrm, n_coeffs, SH_CONSTANTS_F64, basis_t[:, j])
+                dx, dy, dz = _whitened_direction(x0, x1, x2, rot, clamped)
+                sh_basis_into(dx, dy, dz, n_coeffs, SH_CONSTANTS_F64, basis_t[:, j])
                 for c in range(3):
                     values_t[c, j] = float(colors[i, j, c]) - 0.5
                     nonfinite += values_t[c, j] * 0.0
@@ -677,3 +710,22 @@ def invert(field: Field, sh_degree: int | None = None, dtype: torch.dtype = torc
         opacity_logits=(torch.log(opacity) - torch.log1p(-opacity)).to(dtype),  # 1 -> +inf, 0 -> -inf
         sh=to(sh).to(dtype),
     )
+
+
+def directions(field: Field) -> Tensor:
+    """(N, P, 3) float64 colour direction of every point, read from the points as :func:`invert` reads them.
+
+    Principal axes and extents of each cloud, then d = normalize(R diag(1 / max(e, floor)) R^T x) with the
+    floor of the field's dtype. For a sampled field this is R u of every template point u (the direction its
+    colour was evaluated at) wherever the splat is thicker than the floor, so ``colors - 0.5`` are the SH
+    evaluated at these directions. Point order is irrelevant (decoded clouds work too). CPU, no autograd.
+    """
+    if not isinstance(field, Field):
+        raise FieldError(f"directions needs a Field, got {type(field).__name__}")
+    points = field.points.detach().cpu().numpy()
+    if not np.isfinite(points).all():
+        raise FieldError("field has NaN/Inf values")
+    out = np.empty(points.shape, np.float64)
+    if len(field):
+        _directions_kernel(points, thin_floor(field.dtype), out)
+    return torch.from_numpy(out)

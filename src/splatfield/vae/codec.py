@@ -15,6 +15,7 @@ from torch import Tensor
 
 from .._atomic import atomic_write
 from ..errors import LatentsFormatError, LatentsModelError
+from ..field import Field, invert, sample
 from ..splats import Splats
 from .model_file import resolve_model_file
 from .models import SFVAE, ParamVAE, count_parameters
@@ -155,8 +156,9 @@ class VAECodec:
             precision = "bfloat16" if self.device.type == "cuda" or bf16_matmul_supported() else "float32"
         self.precision = precision
 
-    def _network(self, fn: Callable[[Tensor], Tensor], x: Tensor) -> Tensor:
-        """``fn`` over ``x`` (rows = Gaussians) in NETWORK_BATCH pieces at the codec's precision -> float32 CPU."""
+    def _network(self, fn: Callable, x: Tensor | Field) -> Tensor:
+        """``fn`` over ``x`` (rows = Gaussians: a tensor or a field) in NETWORK_BATCH pieces at the codec's
+        precision -> float32 CPU."""
         outs = []
         with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.precision == "bfloat16"):
             for start in range(0, len(x), NETWORK_BATCH):
@@ -193,16 +195,15 @@ class VAECodec:
     @torch.no_grad()
     def encode(self, splats: Splats, progress: ProgressCallback | None = None) -> Latents:
         """Splats (N) -> Latents; SH is truncated / zero-padded to the model's degree first."""
-        from ..field import sample
-
         splats = splats.to("cpu", torch.float32).with_sh_degree(self.sh_degree)
         centers, log_size, z = [], [], []
         for sl in self._chunks(len(splats), progress):
             part = splats[sl]
             if isinstance(self.model, SFVAE):
-                # float64 field (thin splats keep their colours), float32 network input
+                # float64 field (thin splats keep their colours), float32 network input built per network
+                # batch (the view-colour channels of a whole chunk would be 16384 x 144 x 45 float64s)
                 f = sample(part, n_points=self.model.n_points)
-                mu = self._network(lambda c: self.model.encode(c)[0], f.cloud().float())
+                mu = self._network(lambda fp: self.model.encode(self.model.encoder_input(fp))[0], f)
                 centers.append(part.means)
                 log_size.append(f.log_size.float())
             else:
@@ -219,8 +220,6 @@ class VAECodec:
     @torch.no_grad()
     def decode(self, latents: Latents, progress: ProgressCallback | None = None) -> Splats:
         """Latents (N) -> Splats (N) on the CPU (SF-VAE: inversion of the decoded field)."""
-        from ..field import Field, invert
-
         if latents.model_id != self.model_id:
             raise LatentsModelError(f"latents were written by model {latents.model_id!r}, this codec is "
                                     f"{self.model_id!r}: decode them with the model that encoded them")

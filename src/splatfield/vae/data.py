@@ -27,13 +27,37 @@ class GaussianDistribution:
         log_scale_range: each of the three log standard deviations is U(lo, hi), independently.
         opacity_logit_range: the opacity logit is U(lo, hi).
         dc_std: std of the DC SH coefficients (N(0, dc_std^2) per channel).
-        higher_sh_std: std of every coefficient of bands 1..3.
+        higher_sh_std: std of every coefficient of bands 1..3 (unless ``band_sh_std`` is given).
+        band_sh_std: per-band std of the coefficients of bands 1, 2, 3 (None: ``higher_sh_std`` for all);
+            ``benchmarks/sh_spread.py`` measures it on scenes.
+        sh_channel_corr: correlation rho between the three colour channels of each coefficient of bands
+            1..3 (each is std (sqrt(rho) common + sqrt(1 - rho) own), common and own N(0, 1)); real
+            view-dependent colour is mostly the same in every channel (specular highlights), which makes
+            it cheaper to encode than three independent channels.
     """
 
     log_scale_range: tuple[float, float] = (-8.0, 0.0)
     opacity_logit_range: tuple[float, float] = (-5.0, 10.0)
     dc_std: float = 1.0
     higher_sh_std: float = 0.05
+    band_sh_std: tuple[float, float, float] | None = None
+    sh_channel_corr: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.band_sh_std is not None and (len(self.band_sh_std) != 3 or min(self.band_sh_std) < 0):
+            raise ValueError(f"band_sh_std needs 3 non-negative stds (bands 1, 2, 3), got {self.band_sh_std!r}")
+        if not 0.0 <= self.sh_channel_corr <= 1.0:
+            raise ValueError(f"sh_channel_corr must be in [0, 1], got {self.sh_channel_corr}")
+
+    def coefficient_std(self, sh_degree: int) -> torch.Tensor:
+        """((sh_degree + 1)^2,) std of each coefficient of bands >= 1 (entry 0, the DC, is ``higher_sh_std``
+        too; it is drawn separately with ``dc_std``)."""
+        k = num_sh_coeffs(sh_degree)
+        std = torch.full((k,), float(self.higher_sh_std))
+        if self.band_sh_std is not None:
+            for band in range(1, sh_degree + 1):
+                std[band * band:(band + 1) ** 2] = float(self.band_sh_std[band - 1])
+        return std
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -45,6 +69,8 @@ class GaussianDistribution:
             opacity_logit_range=tuple(d.get("opacity_logit_range", cls.opacity_logit_range)),
             dc_std=float(d.get("dc_std", cls.dc_std)),
             higher_sh_std=float(d.get("higher_sh_std", cls.higher_sh_std)),
+            band_sh_std=None if d.get("band_sh_std") is None else tuple(float(x) for x in d["band_sh_std"]),
+            sh_channel_corr=float(d.get("sh_channel_corr", cls.sh_channel_corr)),
         )
 
 
@@ -80,7 +106,11 @@ def random_training_splats(
     k = num_sh_coeffs(sh_degree)
     lo, hi = dist.log_scale_range
     olo, ohi = dist.opacity_logit_range
-    sh = torch.randn(n_syn, k, 3, generator=generator) * dist.higher_sh_std
+    sh = torch.randn(n_syn, k, 3, generator=generator)
+    if dist.sh_channel_corr > 0:  # drawn only then: the default distribution's stream is unchanged
+        rho = dist.sh_channel_corr
+        sh = sh * (1 - rho) ** 0.5 + torch.randn(n_syn, k, 1, generator=generator) * rho ** 0.5
+    sh = sh * dist.coefficient_std(sh_degree)[:, None]
     sh[:, 0] = torch.randn(n_syn, 3, generator=generator) * dist.dc_std
     synthetic = Splats(
         means=torch.zeros(n_syn, 3),

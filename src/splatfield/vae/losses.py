@@ -254,6 +254,19 @@ def kl_divergence(mu: Tensor, logvar: Tensor) -> Tensor:
     return 0.5 * (mu * mu + logvar.exp() - 1.0 - logvar).sum(-1)
 
 
+def view_colour_mse(pred_sh: Tensor, target_sh: Tensor) -> Tensor:
+    """Mean over the sphere of the squared error of the view-dependent colour (SH bands >= 1), per sample.
+
+    Args:
+        pred_sh, target_sh: (B, K, 3) SH coefficients (K >= 1; the band-0 term is ignored).
+
+    Returns:
+        (B,) ``sum_{k >= 1, c} (pred - target)^2 / (4 pi)``: by the orthonormality of the real SH basis this
+        is ``mean over directions d of |f_pred(d) - f_target(d)|^2`` for the colour f minus its DC part.
+    """
+    return (pred_sh[:, 1:] - target_sh[:, 1:]).pow(2).sum((1, 2)) / (4 * math.pi)
+
+
 def theta_mse(pred: Tensor, target: Tensor) -> Tensor:
     """Mean squared error per sample between parameter representations (B, F) -> (B,)."""
     return ((pred - target) ** 2).mean(-1)

@@ -11,14 +11,15 @@ mode), a JSON-serialisable ``config`` and ``from_config``. The latent is (B, D).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import torch
 from torch import Tensor, nn
 
-from ..field import sphere_template
+from ..field import Field, directions, sphere_template
 from ..geometry import canonical_rotation, orthogonal_polar_factor
-from ..sh import num_sh_coeffs
+from ..sh import num_sh_coeffs, sh_basis
 from ..splats import Splats
 
 _ACTIVATIONS = {"relu": nn.ReLU, "silu": nn.SiLU, "gelu": nn.GELU}
@@ -27,6 +28,8 @@ _ACTIVATIONS = {"relu": nn.ReLU, "silu": nn.SiLU, "gelu": nn.GELU}
 # 27% of its log-variances on the floor and its KL at the floor's ceiling (docs/VAE.md).
 LOGVAR_RANGE = (-10.0, 3.0)
 GEOMETRIES = ("mlp", "affine")
+COLOUR_INPUTS = ("rgb", "sh")
+COLOUR_HEADS = ("points", "sh")
 
 
 def _activation(name: str) -> nn.Module:
@@ -35,7 +38,8 @@ def _activation(name: str) -> nn.Module:
     return _ACTIVATIONS[name]()
 
 
-def _reparameterise(mu: Tensor, logvar: Tensor, training: bool) -> Tensor:
+def reparameterise(mu: Tensor, logvar: Tensor, training: bool) -> Tensor:
+    """A latent sample ``mu + eps exp(logvar / 2)`` (global torch RNG) in training, ``mu`` otherwise."""
     if not training:
         return mu
     return mu + torch.randn_like(mu) * torch.exp(0.5 * logvar)
@@ -85,6 +89,37 @@ class _AffineHead(nn.Module):
         return self.body(z).reshape(-1, 3, 3)
 
 
+class _LatentMLP(nn.Module):
+    """Latent -> ``out_dim`` numbers per Gaussian (``depth`` hidden layers of ``width``)."""
+
+    def __init__(self, latent_dim: int, width: int, depth: int, out_dim: int, activation: str) -> None:
+        super().__init__()
+        layers: list[nn.Module] = []
+        for i in range(depth):
+            layers += [nn.Linear(latent_dim if i == 0 else width, width), _activation(activation)]
+        self.body = nn.Sequential(*layers, nn.Linear(width, out_dim))
+
+    def forward(self, z: Tensor) -> Tensor:
+        return self.body(z)
+
+
+def view_colour_features(field: Field, sh_degree: int) -> Tensor:
+    """(N, P, 3 (K - 1)) per-point view-dependent colour times the SH basis of bands 1..``sh_degree``.
+
+    Point i of a cloud gets ``(c_i - mean_j c_j) Y_k(d_i)`` for k = 1..K-1 (channels fastest), with d_i its
+    colour direction read from the points (:func:`splatfield.field.directions`). On a sampled field the
+    mean over the points is ``sh_k / (4 pi)`` exactly (the template is a 7-design), so the SH of bands 1-3
+    are a linear read-out of the mean-pooled input; subtracting the mean colour (the DC part) first removes
+    the per-point term that averages to zero but would dominate each point's value. In the field's dtype.
+    """
+    n_sh = num_sh_coeffs(sh_degree)
+    if n_sh == 1:
+        return field.colors.new_zeros(*field.colors.shape[:2], 0)
+    basis = sh_basis(sh_degree, directions(field).to(field.colors))[..., 1:]    # (N, P, K - 1)
+    view = field.colors - field.colors.mean(1, keepdim=True)                     # (N, P, 3)
+    return (basis.unsqueeze(-1) * view.unsqueeze(-2)).flatten(2)
+
+
 def _squeeze_conv_weights(state_dict: dict, prefix: str, *args: object) -> None:
     """Checkpoints from before the encoder used Linear layers store (out, in, 1) Conv1d weights."""
     for key, value in state_dict.items():
@@ -110,6 +145,17 @@ class SFVAE(nn.Module):
             The mean keeps quantities spread evenly over the cloud, such as a field's colour and opacity,
             linear in the pooled vector; with the max-pool alone the encoder was measured to carry DC colour
             no better than a linear probe's MAE 0.025 (see docs/VAE.md).
+        colour_input: what the encoder reads of the colour. "rgb": each point's rgb (SH + 0.5 at its direction)
+            and opacity, 7 channels. "sh": also, per point, its view-dependent colour (rgb minus the cloud's
+            mean rgb) times every SH basis function of bands 1..``sh_degree`` at the point's direction
+            (:func:`view_colour_features`, 3 (K - 1) more channels): the mean of these over the template is
+            the band 1-3 SH coefficients / 4 pi, which a PointNet on rgb alone would have to learn to form
+            from products of colour and direction. At SH degree 0 both are the same network.
+        colour_head: how g_f decodes colour. "points": a per-point MLP ``(direction or point, z) -> rgb,
+            opacity``, whose colours the inversion fits with SH by least squares. "sh" (needs
+            ``geometry="affine"``): an MLP ``z -> (SH coefficients (K, 3), opacity)`` and the colour of point i
+            is their SH evaluated at its direction ``Q t_i``, + 0.5: every decoded cloud is an exact field of
+            a Gaussian of degree ``sh_degree``, which the inversion reads back exactly.
         geometry: how g_c deforms the template. "mlp": a per-point MLP ``(t_i, z) -> x_i`` (the paper's
             implicit decoder), g_f then reads the decoded points. "affine": an MLP ``z -> A`` (3x3) and
             ``x_i = A t_i``, so every decoded cloud is an exact ellipsoid sampled like the field (the
@@ -134,25 +180,37 @@ class SFVAE(nn.Module):
         detach_points: bool = True,
         pooling: str = "max",
         geometry: str = "mlp",
+        colour_input: str = "rgb",
+        colour_head: str = "points",
     ) -> None:
         super().__init__()
-        num_sh_coeffs(sh_degree)
+        n_sh = num_sh_coeffs(sh_degree)
         if pooling not in ("max", "max+mean"):
             raise ValueError(f"pooling must be 'max' or 'max+mean', got {pooling!r}")
         if geometry not in GEOMETRIES:
             raise ValueError(f"geometry must be one of {', '.join(GEOMETRIES)}, got {geometry!r}")
+        if colour_input not in COLOUR_INPUTS:
+            raise ValueError(f"colour_input must be one of {', '.join(COLOUR_INPUTS)}, got {colour_input!r}")
+        if colour_head not in COLOUR_HEADS:
+            raise ValueError(f"colour_head must be one of {', '.join(COLOUR_HEADS)}, got {colour_head!r}")
+        if colour_head == "sh" and geometry != "affine":
+            raise ValueError("colour_head='sh' needs geometry='affine' (the directions Q t_i of the decoded points)")
         self._config = {
             "kind": self.kind, "latent_dim": latent_dim, "n_points": n_points,
             "encoder_widths": list(encoder_widths), "decoder_width": decoder_width,
             "decoder_depth": decoder_depth, "sh_degree": sh_degree, "activation": activation,
             "detach_points": detach_points, "pooling": pooling, "geometry": geometry,
+            "colour_input": colour_input, "colour_head": colour_head,
         }
         self.latent_dim = latent_dim
         self.n_points = n_points
         self.sh_degree = sh_degree
         self.detach_points = detach_points
+        self.colour_input = colour_input
+        self.colour_head = colour_head
         layers: list[nn.Module] = []
-        c_in = 7
+        c_in = 7 + (3 * (n_sh - 1) if colour_input == "sh" else 0)
+        self.input_channels = c_in
         for w in encoder_widths:
             layers += [nn.Linear(c_in, w), nn.BatchNorm1d(w), _activation(activation)]
             c_in = w
@@ -170,7 +228,11 @@ class SFVAE(nn.Module):
             self.g_c: nn.Module = _AffineHead(latent_dim, decoder_width, decoder_depth, activation)
         else:
             self.g_c = _TemplateMLP(latent_dim, decoder_width, decoder_depth, 3, activation)
-        self.g_f = _TemplateMLP(latent_dim, decoder_width, decoder_depth, 4, activation)
+        if colour_head == "sh":
+            # (K, 3) SH coefficients and one opacity per Gaussian
+            self.g_f: nn.Module = _LatentMLP(latent_dim, decoder_width, decoder_depth, 3 * n_sh + 1, activation)
+        else:
+            self.g_f = _TemplateMLP(latent_dim, decoder_width, decoder_depth, 4, activation)
 
     @property
     def config(self) -> dict:
@@ -181,8 +243,17 @@ class SFVAE(nn.Module):
         cfg = {k: v for k, v in config.items() if k != "kind"}
         return cls(**cfg)
 
+    def encoder_input(self, field: Field) -> Tensor:
+        """The encoder's (B, P, ``input_channels``) float32 input for a field: its cloud (xyz, rgb, opacity),
+        plus :func:`view_colour_features` with ``colour_input="sh"``, computed in the field's dtype (float64 for
+        sampled fields: thin splats keep their directions) before the cast."""
+        cloud = field.cloud()
+        if self.input_channels > 7:
+            cloud = torch.cat([cloud, view_colour_features(field, self.sh_degree).to(cloud)], -1)
+        return cloud.float()
+
     def encode(self, cloud: Tensor) -> tuple[Tensor, Tensor]:
-        """cloud (B, P, 7) -> mu (B, D), logvar (B, D)."""
+        """cloud (B, P, ``input_channels``) (see :meth:`encoder_input`) -> mu (B, D), logvar (B, D)."""
         b, p, c = cloud.shape
         h = self.point_net(cloud.reshape(b * p, c)).reshape(b, p, -1)
         h = torch.cat([h.amax(1), h.mean(1)], 1) if self.pooling == "max+mean" else h.amax(1)  # permutation-invariant
@@ -190,6 +261,21 @@ class SFVAE(nn.Module):
 
     def decode(self, z: Tensor) -> Tensor:
         """z (B, D) -> cloud (B, P, 7); point i is the deformation of template point i."""
+        return self._decode(z, with_sh=False)[0]
+
+    def decode_with_sh(self, z: Tensor) -> tuple[Tensor, Tensor]:
+        """z (B, D) -> (cloud (B, P, 7), SH (B, K, 3)): the decoded cloud and the SH coefficients of its colour
+        as a function of direction, differentiable in the colours. ``colour_head="sh"``: the head's
+        coefficients; ``"points"``: the least-squares fit of the decoded colours at the directions ``Q t_i``,
+        which on the template (a 7-design) is exactly ``4 pi mean_i (c_i - 0.5) Y(Q t_i)`` and what
+        :func:`splatfield.field.invert` returns. Needs ``geometry="affine"``."""
+        if self.geometry != "affine":
+            raise ValueError("decode_with_sh needs geometry='affine' (the directions Q t_i of the decoded points)")
+        cloud, sh = self._decode(z, with_sh=True)
+        return cloud, sh  # type: ignore[return-value]
+
+    def _decode(self, z: Tensor, with_sh: bool) -> tuple[Tensor, Tensor | None]:
+        sh = None
         if self.geometry == "affine":
             a = self.g_c(z)
             # float32 even under bf16 autocast: a flat splat's thin coordinate would drown in bf16 rounding
@@ -200,16 +286,29 @@ class SFVAE(nn.Module):
                 # the template point that A t is, i.e. the direction the field's colour was sampled at
                 q = orthogonal_polar_factor(a.detach() if self.detach_points else a)
                 directions = self.template @ q.transpose(1, 2)
-            feats = self.g_f(directions, z)
+            if self.colour_head == "sh":
+                out = self.g_f(z)
+                sh = out[:, :-1].reshape(len(z), -1, 3).float()
+                with torch.autocast(z.device.type, enabled=False):
+                    basis = sh_basis(self.sh_degree, directions.detach())  # (B, P, K); the directions carry
+                    rgb = torch.bmm(basis, sh) + 0.5                          # no gradient either way
+                opacity = out[:, -1:].float().unsqueeze(1).expand(-1, self.n_points, 1)
+                feats = torch.cat([rgb, opacity], -1)
+            else:
+                feats = self.g_f(directions, z)
+                if with_sh:
+                    with torch.autocast(z.device.type, enabled=False):
+                        basis = sh_basis(self.sh_degree, directions.detach())
+                        sh = (4 * math.pi / self.n_points) * basis.transpose(1, 2) @ (feats[..., :3].float() - 0.5)
         else:
             points = self.g_c(self.template, z)
             feats = self.g_f(points.detach() if self.detach_points else points, z)
         dtype = torch.promote_types(points.dtype, feats.dtype)
-        return torch.cat([points.to(dtype), feats.to(dtype)], -1)
+        return torch.cat([points.to(dtype), feats.to(dtype)], -1), sh
 
     def forward(self, cloud: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         mu, logvar = self.encode(cloud)
-        return self.decode(_reparameterise(mu, logvar, self.training)), mu, logvar
+        return self.decode(reparameterise(mu, logvar, self.training)), mu, logvar
 
 
 # ---------------------------------------------------------------------------------------------- ParamVAE
@@ -350,7 +449,7 @@ class ParamVAE(nn.Module):
 
     def forward(self, rep: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         mu, logvar = self.encode(rep)
-        return self.decode(_reparameterise(mu, logvar, self.training)), mu, logvar
+        return self.decode(reparameterise(mu, logvar, self.training)), mu, logvar
 
 
 def model_from_config(config: dict) -> SFVAE | ParamVAE:
@@ -369,4 +468,4 @@ def count_parameters(model: nn.Module) -> int:
 
 
 __all__ = ["SFVAE", "ParamVAE", "count_parameters", "default_sfvae_params",
-           "model_from_config"]
+           "model_from_config", "reparameterise", "view_colour_features"]

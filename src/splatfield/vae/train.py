@@ -42,8 +42,9 @@ from ..errors import ConfigMismatchError, ModelFileError
 from ..sh import sh_to_rgb
 from ..splats import Splats
 from .data import GaussianDistribution, SplatStream, validation_splats
-from .losses import MATCHINGS, ReconLoss, kl_divergence, make_loss, sinkhorn_w2, theta_mse
-from .models import SFVAE, ParamVAE, model_from_config
+from .losses import MATCHINGS, ReconLoss, kl_divergence, make_loss, sinkhorn_w2, theta_mse, view_colour_mse
+from .models import SFVAE, ParamVAE, model_from_config, reparameterise
+from .sh_fidelity import sh_band_r2
 
 MODEL_FILE = "model.safetensors"
 STATE_FILE = "train_state.safetensors"
@@ -58,14 +59,19 @@ class TrainConfig:
     """Everything that defines a training run; flat fields so each maps to one CLI option.
 
     Model: ``model`` ("sfvae" or "param"), ``sh_degree``, ``latent_dim``, ``n_points`` (SF-VAE cloud
-    size), ``encoder_widths``, ``decoder_width``, ``decoder_depth``, ``pooling``, ``geometry`` (SF-VAE),
+    size), ``encoder_widths``, ``decoder_width``, ``decoder_depth``, ``pooling``, ``geometry``, ``colour_input``,
+    ``colour_head`` (SF-VAE; see :class:`~splatfield.vae.models.SFVAE`),
     ``param_width`` (None: match the SF-VAE's parameter count), ``param_depth`` (ParamVAE), ``activation``.
 
     Loss: ``loss`` is the field loss ("w2", "chamfer", or "none": ParamVAE on theta only), with colour
     weight ``lam`` (``opacity_weight``: None = ``lam``); for "chamfer", ``matching`` ("joint",
     "position" or "direction", see :func:`splatfield.vae.losses.chamfer`); for "w2", ``blur``, ``debias``, ``scaling``,
     ``sinkhorn_iters`` (per epsilon stage), ``sinkhorn_final_iters``. ``theta_weight`` weighs the
-    ParamVAE's parameter-space MSE (ignored by the SF-VAE). ``beta`` weighs the KL term.
+    ParamVAE's parameter-space MSE (ignored by the SF-VAE). ``view_weight`` weighs
+    :func:`~splatfield.vae.losses.view_colour_mse`, the squared error of the view-dependent colour (SH bands
+    >= 1) over the sphere, of the decoded colour function (SF-VAE: :meth:`SFVAE.decode_with_sh`, affine
+    geometry only; ParamVAE: its decoded SH) against the Gaussian's: the field loss already counts it, but
+    beside the DC colour and the geometry it is a small part of that loss. ``beta`` weighs the KL term.
 
     Optimisation: AdamW (``lr``, ``weight_decay``), linear warm-up over ``warmup_steps`` then cosine
     decay to ``lr * min_lr_ratio`` at ``steps``; ``samples`` (if set) overrides ``steps`` as
@@ -74,9 +80,11 @@ class TrainConfig:
     (a second stage; the optimiser and schedule start afresh).
 
     Data: synthetic Gaussians (``log_scale_min/max``, ``opacity_logit_min/max``, ``dc_std``,
-    ``higher_sh_std``), optionally mixed with ``pool_fraction`` of Gaussians drawn from the scenes in
-    ``pool_paths`` (never the evaluation scenes). Validation: ``val_size`` Gaussians from ``val_seed``,
-    every ``val_every`` steps, field W2 measured with ``val_blur`` / ``val_lam``.
+    ``higher_sh_std``, ``band_sh_std``, ``sh_channel_corr``: see
+    :class:`~splatfield.vae.data.GaussianDistribution`), optionally mixed with ``pool_fraction`` of
+    Gaussians drawn from the scenes in ``pool_paths`` (never the evaluation scenes). Validation:
+    ``val_size`` Gaussians from ``val_seed``, every ``val_every`` steps, field W2 measured with ``val_blur`` /
+    ``val_lam``.
     """
 
     model: str = "sfvae"
@@ -88,6 +96,8 @@ class TrainConfig:
     decoder_depth: int = 2
     pooling: str = "max"
     geometry: str = "mlp"
+    colour_input: str = "rgb"
+    colour_head: str = "points"
     param_width: int | None = None
     param_depth: int = 2
     activation: str = "relu"
@@ -102,6 +112,7 @@ class TrainConfig:
     sinkhorn_iters: int = 2
     sinkhorn_final_iters: int = 10
     theta_weight: float = 1.0
+    view_weight: float = 0.0
     beta: float = 1e-3
 
     lr: float = 1e-3
@@ -121,6 +132,8 @@ class TrainConfig:
     opacity_logit_max: float = 10.0
     dc_std: float = 1.0
     higher_sh_std: float = 0.05
+    band_sh_std: list[float] | None = None
+    sh_channel_corr: float = 0.0
     pool_paths: list[str] = field(default_factory=list)
     pool_fraction: float = 0.0
 
@@ -145,7 +158,14 @@ class TrainConfig:
             raise ValueError("the SF-VAE needs a field loss ('w2' or 'chamfer')")
         if self.model == "param" and self.loss == "none" and self.theta_weight <= 0:
             raise ValueError("ParamVAE with loss='none' needs theta_weight > 0")
+        if self.view_weight < 0:
+            raise ValueError(f"view_weight must be >= 0, got {self.view_weight}")
+        if self.model == "sfvae" and self.view_weight > 0 and self.geometry != "affine":
+            raise ValueError("view_weight > 0 needs geometry='affine' for the SF-VAE")
         self.encoder_widths = [int(w) for w in self.encoder_widths]
+        if self.band_sh_std is not None:
+            self.band_sh_std = [float(x) for x in self.band_sh_std]
+        self.distribution()  # validates the data fields
         self.pool_paths = [str(p) for p in self.pool_paths]
 
     @property
@@ -155,7 +175,9 @@ class TrainConfig:
     def distribution(self) -> GaussianDistribution:
         return GaussianDistribution((self.log_scale_min, self.log_scale_max),
                                     (self.opacity_logit_min, self.opacity_logit_max),
-                                    self.dc_std, self.higher_sh_std)
+                                    self.dc_std, self.higher_sh_std,
+                                    None if self.band_sh_std is None else tuple(self.band_sh_std),  # type: ignore[arg-type]
+                                    self.sh_channel_corr)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -181,7 +203,7 @@ class TrainConfig:
         if self.model == "sfvae":
             return SFVAE(self.latent_dim, self.n_points, self.encoder_widths, self.decoder_width,
                          self.decoder_depth, self.sh_degree, self.activation, pooling=self.pooling,
-                         geometry=self.geometry)
+                         geometry=self.geometry, colour_input=self.colour_input, colour_head=self.colour_head)
         return ParamVAE(self.sh_degree, self.latent_dim, self.param_width, self.param_depth, self.activation)
 
     def field_loss(self) -> ReconLoss | None:
@@ -218,6 +240,15 @@ def _field_cloud(splats: Splats, n_points: int) -> Tensor:
     return sample(splats, n_points=n_points).cloud().float()
 
 
+def _sfvae_batch(model: SFVAE, splats: Splats, device: torch.device) -> tuple[Tensor, Tensor]:
+    """(encoder input, target cloud (N, P, 7)) float32 on ``device``, from one float64 field."""
+    from ..field import sample
+
+    with torch.no_grad():
+        field = sample(splats, n_points=model.n_points)
+        return model.encoder_input(field).to(device), field.cloud().float().to(device)
+
+
 def _zero_centred(splats: Splats) -> Splats:
     return splats.replace(means=torch.zeros_like(splats.means))
 
@@ -228,13 +259,20 @@ def batch_losses(model: SFVAE | ParamVAE, splats: Splats, config: TrainConfig,
 
     SF-VAE: field loss between the decoded and the sampled cloud. ParamVAE: ``theta_weight`` * MSE on
     its representation plus (unless ``loss == "none"``) the same field loss, with the decoded Gaussians
-    sampled into a field differentiably.
+    sampled into a field differentiably. Both: plus ``view_weight`` * :func:`view_colour_mse` (term
+    ``"view"``) when it is positive.
     """
     out: dict[str, Tensor] = {}
+    with_view = config.view_weight > 0 and splats.sh_degree > 0
     if isinstance(model, SFVAE):
-        with torch.no_grad():
-            cloud = _field_cloud(splats, model.n_points).to(device)
-        recon, mu, logvar = model(cloud)
+        inputs, cloud = _sfvae_batch(model, splats, device)
+        mu, logvar = model.encode(inputs)
+        z = reparameterise(mu, logvar, model.training)
+        if with_view:
+            recon, pred_sh = model.decode_with_sh(z)
+            out["view"] = view_colour_mse(pred_sh, splats.sh.to(device)).mean()
+        else:
+            recon = model.decode(z)
         out["recon"] = field_loss(recon, cloud).mean()  # type: ignore[misc]
         total = out["recon"]
     else:
@@ -243,6 +281,9 @@ def batch_losses(model: SFVAE | ParamVAE, splats: Splats, config: TrainConfig,
         pred, mu, logvar = model(rep)
         out["theta"] = theta_mse(pred, rep).mean()
         total = config.theta_weight * out["theta"]
+        if with_view:
+            n = len(rep)
+            out["view"] = view_colour_mse(pred[:, 8:].reshape(n, -1, 3), rep[:, 8:].reshape(n, -1, 3)).mean()
         if field_loss is not None:
             n = len(rep)
             zeros = torch.zeros(n, device=device)
@@ -251,6 +292,8 @@ def batch_losses(model: SFVAE | ParamVAE, splats: Splats, config: TrainConfig,
                 target = _field_cloud(_zero_centred(splats), config.n_points).to(device)
             out["recon"] = field_loss(_field_cloud(decoded, config.n_points), target).mean()
             total = total + out["recon"]
+    if with_view:
+        total = total + config.view_weight * out["view"]
     out["kl"] = kl_divergence(mu, logvar).mean()
     out["loss"] = total + config.beta * out["kl"]
     return out
@@ -261,7 +304,9 @@ def gaussian_errors(pred: Splats, target: Splats) -> dict[str, float]:
     """Parameter errors of reconstructed Gaussians, invariant to the equivalent parameterisations.
 
     Returns: ``log_scale_mae`` (sorted log-scales), ``cov_rel_err`` (mean relative Frobenius error of the
-    covariance), ``opacity_mae``, ``rgb_mae`` (DC colour), ``sh_rest_rmse`` (bands >= 1, if any).
+    covariance), ``opacity_mae``, ``rgb_mae`` (DC colour), ``sh_r2_dc`` and, with bands >= 1,
+    ``sh_rest_rmse``, ``view_mse`` (:func:`view_colour_mse`, mean) and ``sh_r2_rest``, ``sh_r2_b1``... (R^2 of
+    the coefficients per band, :func:`~splatfield.vae.sh_fidelity.sh_band_r2`).
     """
     ls_p = pred.log_scales.sort(-1, descending=True).values
     ls_t = target.log_scales.sort(-1, descending=True).values
@@ -274,9 +319,11 @@ def gaussian_errors(pred: Splats, target: Splats) -> dict[str, float]:
         "rgb_mae": float((sh_to_rgb(pred.sh[:, 0]) - sh_to_rgb(target.sh[:, 0])).abs().mean()),
     }
     deg = min(pred.sh_degree, target.sh_degree)
+    k = (deg + 1) ** 2
     if deg > 0:
-        k = (deg + 1) ** 2
         errors["sh_rest_rmse"] = float((pred.sh[:, 1:k] - target.sh[:, 1:k]).pow(2).mean().sqrt())
+        errors["view_mse"] = float(view_colour_mse(pred.sh[:, :k], target.sh[:, :k]).mean())
+    errors.update({f"sh_r2_{band}": r2 for band, r2 in sh_band_r2(pred.sh[:, :k], target.sh[:, :k]).items()})
     return errors
 
 
@@ -302,7 +349,7 @@ def evaluate(model: SFVAE | ParamVAE, splats: Splats, config: TrainConfig, devic
         target = target_field.cloud().float().to(device)
         terms: dict[str, Tensor] = {}
         if isinstance(model, SFVAE):
-            recon, mu, logvar = model(target)
+            recon, mu, logvar = model(model.encoder_input(target_field).to(device))
             decoded = invert(Field.from_cloud(recon.cpu().double(), target_field.centers,
                                               target_field.log_size, part.sh_degree))
             terms["recon"] = field_loss(recon, target)  # type: ignore[misc]
@@ -317,6 +364,10 @@ def evaluate(model: SFVAE | ParamVAE, splats: Splats, config: TrainConfig, devic
             if field_loss is not None:
                 terms["recon"] = field_loss(recon, target)
                 total = total + terms["recon"]
+        if config.view_weight > 0 and part.sh_degree > 0:
+            # of the decoded Gaussians' SH (for the SF-VAE's affine decoder the same as decode_with_sh's);
+            # reported alone as view_mse by gaussian_errors
+            total = total + config.view_weight * view_colour_mse(decoded.sh.to(device), part.sh.to(device))
         terms["kl"] = kl_divergence(mu, logvar)
         terms["loss"] = total + config.beta * terms["kl"]
         terms["w2"] = sinkhorn_w2(recon, target, lam=config.val_lam, blur=config.val_blur, scaling=0.7,
