@@ -426,3 +426,21 @@ def test_invert_rejects_non_finite_colours() -> None:
         colors[67, 100, 2] = value
         with pytest.raises(FieldError, match="NaN"):
             invert(Field(f.points, colors, f.opacity, f.centers, f.log_size, 1))
+
+
+def test_directions_are_the_sampling_directions_in_any_point_order():
+    from splatfield.field import directions
+
+    s = random_splats(64, 3, seed=3, log_scale_range=(-9.0, 0.0))
+    s.log_scales[0] = torch.tensor([0.0, -0.5, -20.0])  # flat, far below the float32 floor
+    f = sample(s)
+    rot = quat_to_rotmat(s.quats.double())
+    expected = sphere_template(144, torch.float64) @ rot.transpose(1, 2)  # R u: where the colours were taken
+    d = directions(f)
+    assert d.dtype == torch.float64 and d.shape == (64, 144, 3)
+    assert torch.allclose(d, expected, atol=1e-6)  # the flat splat: ~3e-8 from rounding (docs/FIELD.md)
+    perm = torch.randperm(144, generator=torch.Generator().manual_seed(0))
+    shuffled = Field(f.points[:, perm], f.colors[:, perm], f.opacity[:, perm], f.centers, f.log_size, 3)
+    assert torch.allclose(directions(shuffled), expected[:, perm], atol=1e-6)
+    with pytest.raises(FieldError, match="needs a Field"):
+        directions(f.points)

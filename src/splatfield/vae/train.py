@@ -3,6 +3,8 @@
 ``train(config, out_dir)`` writes into ``out_dir``::
 
     config.json                      the TrainConfig (a resumed run must match it)
+    provenance.json                  command, seeds, hash of the starting weights, code and versions
+                                     (written at the start; the final model file carries it completed)
     log.csv                          one row per logged training step
     val.csv                          one row per validation
     checkpoints/step-NNNNNNN/        model.safetensors (weights + config metadata) and
@@ -44,11 +46,13 @@ from ..splats import Splats
 from .data import GaussianDistribution, SplatStream, validation_splats
 from .losses import MATCHINGS, ReconLoss, kl_divergence, make_loss, sinkhorn_w2, theta_mse, view_colour_mse
 from .models import SFVAE, ParamVAE, model_from_config, reparameterise
+from .provenance import finish_record, start_record
 from .sh_fidelity import sh_band_r2
 
 MODEL_FILE = "model.safetensors"
 STATE_FILE = "train_state.safetensors"
 LATEST_FILE = "latest.json"
+PROVENANCE_FILE = "provenance.json"
 META_KEY = "splatfield_vae"
 # Fields that may change between an interrupted run and its resumption without changing the trajectory.
 _RUNTIME_FIELDS = {"val_every", "ckpt_every", "log_every", "keep_checkpoints", "device"}
@@ -451,8 +455,8 @@ def load_model(path: str | Path, device: str | torch.device = "cpu") -> tuple[SF
     return model.to(device).eval(), meta
 
 
-def _load_init(model: SFVAE | ParamVAE, init: str) -> None:
-    """Copy the weights of the trained model ``init`` into ``model``; the architectures must match."""
+def _load_init(model: SFVAE | ParamVAE, init: str) -> Path:
+    """Copy the weights of the trained model ``init`` into ``model`` (the architectures must match) -> its file."""
     from .model_file import resolve_model_file
 
     path, _ = resolve_model_file(init)
@@ -464,6 +468,7 @@ def _load_init(model: SFVAE | ParamVAE, init: str) -> None:
         raise ConfigMismatchError(f"init model {init!r} has another architecture: differs in {', '.join(diff)} "
                                   f"({values})")
     model.load_state_dict(source.state_dict())
+    return path
 
 
 def _optimizer_tensors(opt: torch.optim.Optimizer) -> tuple[dict[str, Tensor], dict]:
@@ -677,11 +682,20 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = True, progres
     torch.manual_seed(config.seed)
     model = config.build_model().to(device).train()
     opt = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
-    stream = SplatStream(config.batch_size, config.sh_degree, config.seed + 1, config.distribution(),
+    seeds = {"seed": config.seed, "data_seed": config.seed + 1, "val_seed": config.val_seed}
+    stream = SplatStream(config.batch_size, config.sh_degree, seeds["data_seed"], config.distribution(),
                          _load_pool(config.pool_paths), config.pool_fraction)
-    if config.init is not None and not resuming:
-        _load_init(model, config.init)
-    step, elapsed_before = _load_checkpoint(out_dir, model, opt, stream, device) if resuming else (0, 0.0)
+    if resuming:
+        step, elapsed_before = _load_checkpoint(out_dir, model, opt, stream, device)
+        # runs begun before provenance was recorded lack the file: what is known now is recorded then
+        started = json.loads((out_dir / PROVENANCE_FILE).read_text()) if (out_dir / PROVENANCE_FILE).exists() \
+            else {**start_record(seeds, {}, None, None, config.pool_paths, device), "initial_weights_sha256": None}
+    else:
+        init_path = _load_init(model, config.init) if config.init is not None else None
+        step, elapsed_before = 0, 0.0
+        started = start_record(seeds, model.state_dict(), config.init, init_path, config.pool_paths, device)
+        with atomic_write(out_dir / PROVENANCE_FILE, "w") as f:
+            json.dump(started, f, indent=1)
     val_set = validation_splats(config.val_size, config.sh_degree, config.val_seed, config.distribution())
     log = _CsvLog(out_dir / "log.csv", step if resuming else None)
     val_log = _CsvLog(out_dir / "val.csv", step if resuming else None)
@@ -726,7 +740,8 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = True, progres
     if step < total:
         latest = json.loads((out_dir / LATEST_FILE).read_text())
         return out_dir / latest["dir"] / MODEL_FILE
-    save_model(model, out_dir / MODEL_FILE, step, {"train_config": config.to_dict()})
+    provenance = finish_record(started, step, time.perf_counter() - t0)
+    save_model(model, out_dir / MODEL_FILE, step, {"train_config": config.to_dict(), "provenance": provenance})
     return out_dir / MODEL_FILE
 
 
