@@ -193,11 +193,12 @@ def eval_cmd(
     from rich.table import Table
 
     table = Table(title="zero-shot reconstruction")
-    for col in ("scene", "model", "field W2", "PSNR (dB)", "SSIM", "LPIPS", "s"):
+    for col in ("scene", "model", "field W2", "PSNR (dB)", "SSIM", "LPIPS", "SH R² DC", "SH R² 1-3", "s"):
         table.add_column(col, justify="right")
     for r in results["rows"]:
+        r2 = {k: "-" if v != v else f"{v:.3f}" for k, v in r["sh_r2"].items()}  # NaN: a constant band
         table.add_row(r["scene"], r["model"], f"{r['field_w2']:.4g}", f"{r['psnr']:.2f}", f"{r['ssim']:.4f}",
-                      f"{r['lpips']:.4f}", f"{r['seconds']:.0f}")
+                      f"{r['lpips']:.4f}", r2.get("dc", "-"), r2.get("rest", "-"), f"{r['seconds']:.0f}")
     Console().print(table)
     if out is not None:
         console.print(f"report: {out / 'report.md'}")

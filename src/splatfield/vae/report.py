@@ -10,6 +10,7 @@ from pathlib import Path
 import torch
 
 from ..splats import Splats
+from .sh_fidelity import sh_band_r2
 
 # The authors' evaluation metric: Sinkhorn W2 with colour weight 0.01 and a small blur.
 EVAL_LAM = 0.01
@@ -55,7 +56,9 @@ def evaluate_scenes(
 ) -> dict:
     """Reconstruct each scene with each model and measure it.
 
-    Returns ``{"rows": [{scene, model, field_w2, psnr, ssim, lpips, seconds, count}], "scenes": [...]}``;
+    Returns ``{"rows": [{scene, model, field_w2, psnr, ssim, lpips, sh_r2, seconds, count}], "settings": ...}``
+    (``sh_r2``: :func:`~splatfield.vae.sh_fidelity.sh_band_r2` of the reconstruction's SH against the scene's,
+    at the lower of the two degrees: ``dc``, and for SH scenes ``b1``.. and ``rest`` = bands 1-3);
     with ``out_dir``, also writes ``report.md`` and one figure per scene (original | each model | error
     map of the first model) under it.
     """
@@ -80,10 +83,12 @@ def evaluate_scenes(
             recon = codec.reconstruct(splats)
             seconds = time.perf_counter() - t0
             w2 = field_w2(splats[subset], recon[subset])
+            degree = min(splats.sh_degree, recon.sh_degree)
+            sh_r2 = sh_band_r2(recon.with_sh_degree(degree).sh, splats.with_sh_degree(degree).sh)
             cmp = compare_scenes(splats, recon, cams, keep_renders=True)
             rows.append({"scene": Path(path).name, "model": name, "model_id": codec.model_id,
                          "field_w2": float(w2.mean()), "field_w2_median": float(w2.median()),
-                         "psnr": cmp.psnr, "ssim": cmp.ssim, "lpips": cmp.lpips, "seconds": seconds,
+                         "psnr": cmp.psnr, "ssim": cmp.ssim, "lpips": cmp.lpips, "sh_r2": sh_r2, "seconds": seconds,
                          "count": len(splats), "views": len(cams)})
             if console is not None:
                 console.print(f"{Path(path).name} / {name}: PSNR {cmp.psnr:.2f} dB, LPIPS {cmp.lpips:.4f}, "
@@ -118,13 +123,18 @@ def _write_report(path: Path, results: dict, figures: list[tuple[str, str]]) -> 
         f"compare`), reconstructed vs original renders. Field W2: squared Sinkhorn W2 (colour weight "
         f"{s['field_lam']}, blur {s['field_blur']}) between the fields of {s['field_samples']} random Gaussians "
         "and their reconstructions, in the original's normalised frame.\n",
-        "| scene | model | splats | field W2 (mean / median) | PSNR (dB) | SSIM | LPIPS | time (s) |",
-        "|---|---|---|---|---|---|---|---|",
+        "SH R^2: per splat, the reconstruction's coefficients against the scene's, per band (1 perfect, 0 no "
+        "better than every splat's band set to the scene's mean; '-' where the scene has no such band or it is "
+        "constant).\n",
+        "| scene | model | splats | field W2 (mean / median) | PSNR (dB) | SSIM | LPIPS | SH R^2 DC | SH R^2 bands 1-3 "
+        "| time (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results["rows"]:
+        r2 = {k: "-" if v != v else f"{v:.3f}" for k, v in r["sh_r2"].items()}  # NaN: a constant band
         lines.append(f"| {r['scene']} | {r['model']} | {r['count']:,} | {r['field_w2']:.4g} / "
                      f"{r['field_w2_median']:.4g} | {r['psnr']:.2f} | {r['ssim']:.4f} | {r['lpips']:.4f} | "
-                     f"{r['seconds']:.0f} |")
+                     f"{r2.get('dc', '-')} | {r2.get('rest', '-')} | {r['seconds']:.0f} |")
     lines.append("")
     for scene, fig in figures:
         lines += [f"## {scene}\n", f"![{scene}]({fig})\n"]
