@@ -32,6 +32,7 @@ VARIANTS = {
     "SH-basis input, per-point head, view loss": ("sh", "points", 10.0),
     "new: SH-basis input, SH head, view loss": ("sh", "sh", 10.0),
     "new without the view loss": ("sh", "sh", 0.0),
+    "SH-basis input + its mean to the heads, SH head, view loss": ("sh+mean", "sh", 10.0),
 }
 
 

@@ -122,3 +122,17 @@ def test_view_weight_adds_the_view_term(model):
     assert all(p.grad is not None for p in net.parameters() if p.requires_grad)
     with pytest.raises(ValueError, match="affine"):
         TrainConfig(view_weight=1.0, geometry="mlp")
+
+
+@pytest.mark.parametrize("colour_input", ["sh", "sh+mean"])
+def test_sh_inputs_encode_and_train(colour_input):
+    model = SFVAE(**SMALL, colour_input=colour_input, colour_head="sh").train()
+    s = _splats(8)
+    x = model.encoder_input(sample(s))
+    assert x.shape == (8, 144, 52) and x.dtype == torch.float32
+    mu, logvar = model.encode(x)
+    assert mu.shape == logvar.shape == (8, 8)
+    cloud, sh = model.decode_with_sh(mu)
+    (view_colour_mse(sh, s.sh).mean() + cloud.pow(2).mean()).backward()
+    assert model.view_norm.weight.grad is not None
+    assert (model.view_mean_norm is not None) == (colour_input == "sh+mean")

@@ -28,7 +28,7 @@ _ACTIVATIONS = {"relu": nn.ReLU, "silu": nn.SiLU, "gelu": nn.GELU}
 # 27% of its log-variances on the floor and its KL at the floor's ceiling (docs/VAE.md).
 LOGVAR_RANGE = (-10.0, 3.0)
 GEOMETRIES = ("mlp", "affine")
-COLOUR_INPUTS = ("rgb", "sh")
+COLOUR_INPUTS = ("rgb", "sh", "sh+mean")
 COLOUR_HEADS = ("points", "sh")
 
 
@@ -150,7 +150,11 @@ class SFVAE(nn.Module):
             mean rgb) times every SH basis function of bands 1..``sh_degree`` at the point's direction
             (:func:`view_colour_features`, 3 (K - 1) more channels): the mean of these over the template is
             the band 1-3 SH coefficients / 4 pi, which a PointNet on rgb alone would have to learn to form
-            from products of colour and direction. At SH degree 0 both are the same network.
+            from products of colour and direction. The extra channels are standardised by their own BatchNorm
+            (they are ~10x smaller than the coordinates). "sh+mean": as "sh", and their mean over the points
+            (the coefficients themselves, standardised by a BatchNorm) goes straight to the latent heads beside
+            the pooled features, a linear path from the field's band 1-3 colour to the latent. At SH degree 0
+            all three are the same network.
         colour_head: how g_f decodes colour. "points": a per-point MLP ``(direction or point, z) -> rgb,
             opacity``, whose colours the inversion fits with SH by least squares. "sh" (needs
             ``geometry="affine"``): an MLP ``z -> (SH coefficients (K, 3), opacity)`` and the colour of point i
@@ -209,8 +213,12 @@ class SFVAE(nn.Module):
         self.colour_input = colour_input
         self.colour_head = colour_head
         layers: list[nn.Module] = []
-        c_in = 7 + (3 * (n_sh - 1) if colour_input == "sh" else 0)
+        n_view = 3 * (n_sh - 1) if colour_input != "rgb" else 0
+        c_in = 7 + n_view
         self.input_channels = c_in
+        if n_view:
+            self.view_norm = nn.BatchNorm1d(n_view)
+        self.view_mean_norm = nn.BatchNorm1d(n_view) if n_view and colour_input == "sh+mean" else None
         for w in encoder_widths:
             layers += [nn.Linear(c_in, w), nn.BatchNorm1d(w), _activation(activation)]
             c_in = w
@@ -218,7 +226,7 @@ class SFVAE(nn.Module):
         self.point_net = nn.Sequential(*layers)
         self._register_load_state_dict_pre_hook(_squeeze_conv_weights)
         self.pooling = pooling
-        pooled = 2 * c_in if pooling == "max+mean" else c_in
+        pooled = (2 * c_in if pooling == "max+mean" else c_in) + (n_view if self.view_mean_norm is not None else 0)
         self.head_mu = nn.Linear(pooled, latent_dim)
         self.head_logvar = nn.Linear(pooled, latent_dim)
         # Persistent buffer: a checkpoint keeps its template even if sphere_template's layout changes.
@@ -255,8 +263,13 @@ class SFVAE(nn.Module):
     def encode(self, cloud: Tensor) -> tuple[Tensor, Tensor]:
         """cloud (B, P, ``input_channels``) (see :meth:`encoder_input`) -> mu (B, D), logvar (B, D)."""
         b, p, c = cloud.shape
-        h = self.point_net(cloud.reshape(b * p, c)).reshape(b, p, -1)
+        rows = cloud.reshape(b * p, c)
+        if c > 7:
+            rows = torch.cat([rows[:, :7], self.view_norm(rows[:, 7:])], 1)
+        h = self.point_net(rows).reshape(b, p, -1)
         h = torch.cat([h.amax(1), h.mean(1)], 1) if self.pooling == "max+mean" else h.amax(1)  # permutation-invariant
+        if self.view_mean_norm is not None:  # 4 pi times this mean is the band 1-3 SH of a sampled field
+            h = torch.cat([h, self.view_mean_norm(cloud[..., 7:].mean(1))], 1)
         return self.head_mu(h), self.head_logvar(h).clamp(*LOGVAR_RANGE)
 
     def decode(self, z: Tensor) -> Tensor:
