@@ -3,6 +3,8 @@
 ``train(config, out_dir)`` writes into ``out_dir``::
 
     config.json                      the TrainConfig (a resumed run must match it)
+    provenance.json                  command, seeds, hash of the starting weights, code and versions
+                                     (written at the start; the final model file carries it completed)
     log.csv                          one row per logged training step
     val.csv                          one row per validation
     checkpoints/step-NNNNNNN/        model.safetensors (weights + config metadata) and
@@ -40,12 +42,15 @@ from ..errors import ConfigMismatchError, ModelFileError
 from ..sh import sh_to_rgb
 from ..splats import Splats
 from .data import GaussianDistribution, SplatStream, validation_splats
-from .losses import MATCHINGS, ReconLoss, kl_divergence, make_loss, sinkhorn_w2, theta_mse
-from .models import SFVAE, ParamVAE, model_from_config
+from .losses import MATCHINGS, ReconLoss, kl_divergence, make_loss, sinkhorn_w2, theta_mse, view_colour_mse
+from .models import SFVAE, ParamVAE, model_from_config, reparameterise
+from .provenance import finish_record, start_record
+from .sh_fidelity import sh_band_r2
 
 MODEL_FILE = "model.safetensors"
 STATE_FILE = "train_state.safetensors"
 LATEST_FILE = "latest.json"
+PROVENANCE_FILE = "provenance.json"
 META_KEY = "splatfield_vae"
 # Fields that may change between an interrupted run and its resumption without changing the trajectory.
 _RUNTIME_FIELDS = {"val_every", "ckpt_every", "log_every", "keep_checkpoints", "device"}
@@ -56,14 +61,19 @@ class TrainConfig:
     """Everything that defines a training run; flat fields so each maps to one CLI option.
 
     Model: ``model`` ("sfvae" or "param"), ``sh_degree``, ``latent_dim``, ``n_points`` (SF-VAE cloud
-    size), ``encoder_widths``, ``decoder_width``, ``decoder_depth``, ``pooling``, ``geometry`` (SF-VAE),
+    size), ``encoder_widths``, ``decoder_width``, ``decoder_depth``, ``pooling``, ``geometry``, ``colour_input``,
+    ``colour_head`` (SF-VAE; see :class:`~splatfield.vae.models.SFVAE`),
     ``param_width`` (None: match the SF-VAE's parameter count), ``param_depth`` (ParamVAE), ``activation``.
 
     Loss: ``loss`` is the field loss ("w2", "chamfer", or "none": ParamVAE on theta only), with colour
     weight ``lam`` (``opacity_weight``: None = ``lam``); for "chamfer", ``matching`` ("joint",
     "position" or "direction", see :func:`splatfield.vae.losses.chamfer`); for "w2", ``blur``, ``debias``, ``scaling``,
     ``sinkhorn_iters`` (per epsilon stage), ``sinkhorn_final_iters``. ``theta_weight`` weighs the
-    ParamVAE's parameter-space MSE (ignored by the SF-VAE). ``beta`` weighs the KL term.
+    ParamVAE's parameter-space MSE (ignored by the SF-VAE). ``view_weight`` weighs
+    :func:`~splatfield.vae.losses.view_colour_mse`, the squared error of the view-dependent colour (SH bands
+    >= 1) over the sphere, of the decoded colour function (SF-VAE: :meth:`SFVAE.decode_with_sh`, affine
+    geometry only; ParamVAE: its decoded SH) against the Gaussian's: the field loss already counts it, but
+    beside the DC colour and the geometry it is a small part of that loss. ``beta`` weighs the KL term.
 
     Optimisation: AdamW (``lr``, ``weight_decay``), linear warm-up over ``warmup_steps`` then cosine
     decay to ``lr * min_lr_ratio`` at ``steps``; ``samples`` (if set) overrides ``steps`` as
@@ -72,9 +82,11 @@ class TrainConfig:
     (a second stage; the optimiser and schedule start afresh).
 
     Data: synthetic Gaussians (``log_scale_min/max``, ``opacity_logit_min/max``, ``dc_std``,
-    ``higher_sh_std``), optionally mixed with ``pool_fraction`` of Gaussians drawn from the scenes in
-    ``pool_paths`` (never the evaluation scenes). Validation: ``val_size`` Gaussians from ``val_seed``,
-    every ``val_every`` steps, field W2 measured with ``val_blur`` / ``val_lam``.
+    ``higher_sh_std``, ``band_sh_std``, ``sh_channel_corr``: see
+    :class:`~splatfield.vae.data.GaussianDistribution`), optionally mixed with ``pool_fraction`` of
+    Gaussians drawn from the scenes in ``pool_paths`` (never the evaluation scenes). Validation:
+    ``val_size`` Gaussians from ``val_seed``, every ``val_every`` steps, field W2 measured with ``val_blur`` /
+    ``val_lam``.
     """
 
     model: str = "sfvae"
@@ -86,6 +98,8 @@ class TrainConfig:
     decoder_depth: int = 2
     pooling: str = "max"
     geometry: str = "mlp"
+    colour_input: str = "rgb"
+    colour_head: str = "points"
     param_width: int | None = None
     param_depth: int = 2
     activation: str = "relu"
@@ -100,6 +114,7 @@ class TrainConfig:
     sinkhorn_iters: int = 2
     sinkhorn_final_iters: int = 10
     theta_weight: float = 1.0
+    view_weight: float = 0.0
     beta: float = 1e-3
 
     lr: float = 1e-3
@@ -119,6 +134,8 @@ class TrainConfig:
     opacity_logit_max: float = 10.0
     dc_std: float = 1.0
     higher_sh_std: float = 0.05
+    band_sh_std: list[float] | None = None
+    sh_channel_corr: float = 0.0
     pool_paths: list[str] = field(default_factory=list)
     pool_fraction: float = 0.0
 
@@ -143,7 +160,14 @@ class TrainConfig:
             raise ValueError("the SF-VAE needs a field loss ('w2' or 'chamfer')")
         if self.model == "param" and self.loss == "none" and self.theta_weight <= 0:
             raise ValueError("ParamVAE with loss='none' needs theta_weight > 0")
+        if self.view_weight < 0:
+            raise ValueError(f"view_weight must be >= 0, got {self.view_weight}")
+        if self.model == "sfvae" and self.view_weight > 0 and self.geometry != "affine":
+            raise ValueError("view_weight > 0 needs geometry='affine' for the SF-VAE")
         self.encoder_widths = [int(w) for w in self.encoder_widths]
+        if self.band_sh_std is not None:
+            self.band_sh_std = [float(x) for x in self.band_sh_std]
+        self.distribution()  # validates the data fields
         self.pool_paths = [str(p) for p in self.pool_paths]
 
     @property
@@ -153,7 +177,9 @@ class TrainConfig:
     def distribution(self) -> GaussianDistribution:
         return GaussianDistribution((self.log_scale_min, self.log_scale_max),
                                     (self.opacity_logit_min, self.opacity_logit_max),
-                                    self.dc_std, self.higher_sh_std)
+                                    self.dc_std, self.higher_sh_std,
+                                    None if self.band_sh_std is None else tuple(self.band_sh_std),  # type: ignore[arg-type]
+                                    self.sh_channel_corr)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -179,7 +205,7 @@ class TrainConfig:
         if self.model == "sfvae":
             return SFVAE(self.latent_dim, self.n_points, self.encoder_widths, self.decoder_width,
                          self.decoder_depth, self.sh_degree, self.activation, pooling=self.pooling,
-                         geometry=self.geometry)
+                         geometry=self.geometry, colour_input=self.colour_input, colour_head=self.colour_head)
         return ParamVAE(self.sh_degree, self.latent_dim, self.param_width, self.param_depth, self.activation)
 
     def field_loss(self) -> ReconLoss | None:
@@ -216,6 +242,15 @@ def _field_cloud(splats: Splats, n_points: int) -> Tensor:
     return sample(splats, n_points=n_points).cloud().float()
 
 
+def _sfvae_batch(model: SFVAE, splats: Splats, device: torch.device) -> tuple[Tensor, Tensor]:
+    """(encoder input, target cloud (N, P, 7)) float32 on ``device``, from one float64 field."""
+    from ..field import sample
+
+    with torch.no_grad():
+        field = sample(splats, n_points=model.n_points)
+        return model.encoder_input(field).to(device), field.cloud().float().to(device)
+
+
 def _zero_centred(splats: Splats) -> Splats:
     return splats.replace(means=torch.zeros_like(splats.means))
 
@@ -226,13 +261,20 @@ def batch_losses(model: SFVAE | ParamVAE, splats: Splats, config: TrainConfig,
 
     SF-VAE: field loss between the decoded and the sampled cloud. ParamVAE: ``theta_weight`` * MSE on
     its representation plus (unless ``loss == "none"``) the same field loss, with the decoded Gaussians
-    sampled into a field differentiably.
+    sampled into a field differentiably. Both: plus ``view_weight`` * :func:`view_colour_mse` (term
+    ``"view"``) when it is positive.
     """
     out: dict[str, Tensor] = {}
+    with_view = config.view_weight > 0 and splats.sh_degree > 0
     if isinstance(model, SFVAE):
-        with torch.no_grad():
-            cloud = _field_cloud(splats, model.n_points).to(device)
-        recon, mu, logvar = model(cloud)
+        inputs, cloud = _sfvae_batch(model, splats, device)
+        mu, logvar = model.encode(inputs)
+        z = reparameterise(mu, logvar, model.training)
+        if with_view:
+            recon, pred_sh = model.decode_with_sh(z)
+            out["view"] = view_colour_mse(pred_sh, splats.sh.to(device)).mean()
+        else:
+            recon = model.decode(z)
         out["recon"] = field_loss(recon, cloud).mean()  # type: ignore[misc]
         total = out["recon"]
     else:
@@ -241,6 +283,9 @@ def batch_losses(model: SFVAE | ParamVAE, splats: Splats, config: TrainConfig,
         pred, mu, logvar = model(rep)
         out["theta"] = theta_mse(pred, rep).mean()
         total = config.theta_weight * out["theta"]
+        if with_view:
+            n = len(rep)
+            out["view"] = view_colour_mse(pred[:, 8:].reshape(n, -1, 3), rep[:, 8:].reshape(n, -1, 3)).mean()
         if field_loss is not None:
             n = len(rep)
             zeros = torch.zeros(n, device=device)
@@ -249,6 +294,8 @@ def batch_losses(model: SFVAE | ParamVAE, splats: Splats, config: TrainConfig,
                 target = _field_cloud(_zero_centred(splats), config.n_points).to(device)
             out["recon"] = field_loss(_field_cloud(decoded, config.n_points), target).mean()
             total = total + out["recon"]
+    if with_view:
+        total = total + config.view_weight * out["view"]
     out["kl"] = kl_divergence(mu, logvar).mean()
     out["loss"] = total + config.beta * out["kl"]
     return out
@@ -259,7 +306,9 @@ def gaussian_errors(pred: Splats, target: Splats) -> dict[str, float]:
     """Parameter errors of reconstructed Gaussians, invariant to the equivalent parameterisations.
 
     Returns: ``log_scale_mae`` (sorted log-scales), ``cov_rel_err`` (mean relative Frobenius error of the
-    covariance), ``opacity_mae``, ``rgb_mae`` (DC colour), ``sh_rest_rmse`` (bands >= 1, if any).
+    covariance), ``opacity_mae``, ``rgb_mae`` (DC colour), ``sh_r2_dc`` and, with bands >= 1,
+    ``sh_rest_rmse``, ``view_mse`` (:func:`view_colour_mse`, mean) and ``sh_r2_rest``, ``sh_r2_b1``... (R^2 of
+    the coefficients per band, :func:`~splatfield.vae.sh_fidelity.sh_band_r2`).
     """
     ls_p = pred.log_scales.sort(-1, descending=True).values
     ls_t = target.log_scales.sort(-1, descending=True).values
@@ -272,9 +321,11 @@ def gaussian_errors(pred: Splats, target: Splats) -> dict[str, float]:
         "rgb_mae": float((sh_to_rgb(pred.sh[:, 0]) - sh_to_rgb(target.sh[:, 0])).abs().mean()),
     }
     deg = min(pred.sh_degree, target.sh_degree)
+    k = (deg + 1) ** 2
     if deg > 0:
-        k = (deg + 1) ** 2
         errors["sh_rest_rmse"] = float((pred.sh[:, 1:k] - target.sh[:, 1:k]).pow(2).mean().sqrt())
+        errors["view_mse"] = float(view_colour_mse(pred.sh[:, :k], target.sh[:, :k]).mean())
+    errors.update({f"sh_r2_{band}": r2 for band, r2 in sh_band_r2(pred.sh[:, :k], target.sh[:, :k]).items()})
     return errors
 
 
@@ -300,7 +351,7 @@ def evaluate(model: SFVAE | ParamVAE, splats: Splats, config: TrainConfig, devic
         target = target_field.cloud().float().to(device)
         terms: dict[str, Tensor] = {}
         if isinstance(model, SFVAE):
-            recon, mu, logvar = model(target)
+            recon, mu, logvar = model(model.encoder_input(target_field).to(device))
             decoded = invert(Field.from_cloud(recon.cpu().double(), target_field.centers,
                                               target_field.log_size, part.sh_degree))
             terms["recon"] = field_loss(recon, target)  # type: ignore[misc]
@@ -315,6 +366,10 @@ def evaluate(model: SFVAE | ParamVAE, splats: Splats, config: TrainConfig, devic
             if field_loss is not None:
                 terms["recon"] = field_loss(recon, target)
                 total = total + terms["recon"]
+        if config.view_weight > 0 and part.sh_degree > 0:
+            # of the decoded Gaussians' SH (for the SF-VAE's affine decoder the same as decode_with_sh's);
+            # reported alone as view_mse by gaussian_errors
+            total = total + config.view_weight * view_colour_mse(decoded.sh.to(device), part.sh.to(device))
         terms["kl"] = kl_divergence(mu, logvar)
         terms["loss"] = total + config.beta * terms["kl"]
         terms["w2"] = sinkhorn_w2(recon, target, lam=config.val_lam, blur=config.val_blur, scaling=0.7,
@@ -398,8 +453,8 @@ def load_model(path: str | Path, device: str | torch.device = "cpu") -> tuple[SF
     return model.to(device).eval(), meta
 
 
-def _load_init(model: SFVAE | ParamVAE, init: str) -> None:
-    """Copy the weights of the trained model ``init`` into ``model``; the architectures must match."""
+def _load_init(model: SFVAE | ParamVAE, init: str) -> Path:
+    """Copy the weights of the trained model ``init`` into ``model`` (the architectures must match) -> its file."""
     from .model_file import resolve_model_file
 
     path, _ = resolve_model_file(init)
@@ -411,6 +466,7 @@ def _load_init(model: SFVAE | ParamVAE, init: str) -> None:
         raise ConfigMismatchError(f"init model {init!r} has another architecture: differs in {', '.join(diff)} "
                                   f"({values})")
     model.load_state_dict(source.state_dict())
+    return path
 
 
 def _optimizer_tensors(opt: torch.optim.Optimizer) -> tuple[dict[str, Tensor], dict]:
@@ -551,11 +607,20 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = True, progres
     torch.manual_seed(config.seed)
     model = config.build_model().to(device).train()
     opt = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
-    stream = SplatStream(config.batch_size, config.sh_degree, config.seed + 1, config.distribution(),
+    seeds = {"seed": config.seed, "data_seed": config.seed + 1, "val_seed": config.val_seed}
+    stream = SplatStream(config.batch_size, config.sh_degree, seeds["data_seed"], config.distribution(),
                          _load_pool(config.pool_paths), config.pool_fraction)
-    if config.init is not None and not resuming:
-        _load_init(model, config.init)
-    step, elapsed_before = _load_checkpoint(out_dir, model, opt, stream, device) if resuming else (0, 0.0)
+    if resuming:
+        step, elapsed_before = _load_checkpoint(out_dir, model, opt, stream, device)
+        # runs begun before provenance was recorded lack the file: what is known now is recorded then
+        started = json.loads((out_dir / PROVENANCE_FILE).read_text()) if (out_dir / PROVENANCE_FILE).exists() \
+            else {**start_record(seeds, {}, None, None, config.pool_paths, device), "initial_weights_sha256": None}
+    else:
+        init_path = _load_init(model, config.init) if config.init is not None else None
+        step, elapsed_before = 0, 0.0
+        started = start_record(seeds, model.state_dict(), config.init, init_path, config.pool_paths, device)
+        with atomic_write(out_dir / PROVENANCE_FILE, "w") as f:
+            json.dump(started, f, indent=1)
     val_set = validation_splats(config.val_size, config.sh_degree, config.val_seed, config.distribution())
     log = CsvLog(out_dir / "log.csv", step if resuming else None)
     val_log = CsvLog(out_dir / "val.csv", step if resuming else None)
@@ -600,7 +665,8 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = True, progres
     if step < total:
         latest = json.loads((out_dir / LATEST_FILE).read_text())
         return out_dir / latest["dir"] / MODEL_FILE
-    save_model(model, out_dir / MODEL_FILE, step, {"train_config": config.to_dict()})
+    provenance = finish_record(started, step, time.perf_counter() - t0)
+    save_model(model, out_dir / MODEL_FILE, step, {"train_config": config.to_dict(), "provenance": provenance})
     return out_dir / MODEL_FILE
 
 
