@@ -2,7 +2,8 @@
 the time per step (render / backward / optimiser) at 320x240 and 640x480 for 50k and 200k splats, with the
 rasteriser on every core and on one thread.
 
-Usage: python benchmarks/bench_fit.py [PART ...] [--report-only]   (parts: steps, temple, figurine; default all)
+Usage: python benchmarks/bench_fit.py [PART ...] [--report-only] [--keep DIR]
+       (parts: steps, temple, figurine; default all)
 
 Each part's results go to docs/fit/results.json (a part rerun replaces only its own entry), its figures to
 docs/fit/; the section between docs/FIT.md's bench_fit markers is rebuilt from every result present and
@@ -63,7 +64,8 @@ def _machine() -> str:
 
 
 # ---------------------------------------------------------------------------------------------- bars
-def run_bar(name: str) -> None:
+def run_bar(name: str, keep: Path | None = None) -> None:
+    """Fit one bar scene; ``keep`` (a folder) receives the fitted scene and its fit folder instead of deletion."""
     bar = BARS[name]
     work = Path(tempfile.mkdtemp(prefix=f"bench-fit-{name}-"))
     scene = work / f"{name}.ply"
@@ -88,6 +90,10 @@ def run_bar(name: str) -> None:
     _store(name, {"command": shown, "wall_s": round(wall, 1), "load_before": load_before,
                   "load_after": load_after, "summary": summary, "eval_psnr": check["psnr"],
                   "date": datetime.date.today().isoformat(), "machine": _machine()})
+    if keep is not None:
+        keep.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(scene, keep / scene.name)
+        shutil.copytree(folder, keep / folder.name, dirs_exist_ok=True)
     shutil.rmtree(work, ignore_errors=True)
 
 
@@ -218,6 +224,7 @@ def main() -> None:
     # no `choices`: argparse checks an empty `nargs="*"` list against them and refuses it
     p.add_argument("parts", nargs="*", help="steps, " + ", ".join(BARS) + " (default: all)")
     p.add_argument("--report-only", action="store_true")
+    p.add_argument("--keep", type=Path, help="a folder for the fitted scenes (validation data for issue 14)")
     a = p.parse_args()
     unknown = set(a.parts) - {"steps", *BARS}
     if unknown:
@@ -226,7 +233,7 @@ def main() -> None:
     FIGS.mkdir(parents=True, exist_ok=True)
     if not a.report_only:
         for part in a.parts or ["steps", *BARS]:
-            run_steps() if part == "steps" else run_bar(part)
+            run_steps() if part == "steps" else run_bar(part, a.keep)
     text = report()
     doc = DOCS / "FIT.md"
     before, rest = doc.read_text().split(BEGIN, 1)
