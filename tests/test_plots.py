@@ -31,3 +31,15 @@ def test_xy_plot_series_keep_their_own_x_values():
     left, right, top, bottom = 64, 16, 30, 46
     assert abs(xs[marker].mean() - (left + 2 / 3 * (300 - left - right))) < 1.5
     assert abs(ys[marker].mean() - (200 - bottom - 0.2 * (200 - top - bottom))) < 1.5
+
+
+def test_legend_makes_room_for_long_names():
+    from splatfield.plots import xy_plot
+
+    name = "x" * 40
+    img = xy_plot({name: ([0.0, 1.0], [0.0, 1.0])}, size=(400, 200))
+    colour = np.array([int(255 * c) for c in PALETTE[0]])
+    ys, xs = np.nonzero(np.abs(img.astype(int) - colour).sum(-1) == 0)
+    swatch = ys == 30 + 8 + 6  # the legend's first row: top margin 30, 8 px down, line 6 px into the row
+    # 40 characters of 6 px, the 20 px swatch and its gaps: it starts 270 px left of the plot's right edge
+    assert xs[swatch].min() == 400 - 16 - (6 * 40 + 30)

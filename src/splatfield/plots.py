@@ -101,6 +101,8 @@ def xy_plot(
         ImageDraw.Draw(tag).text((2, 0), ylabel, fill=(0, 0, 0))
         tag = tag.rotate(90, expand=True)
         img.paste(tag, (4, int((h - bottom + top) / 2 - tag.size[1] / 2)))
+    # the legend sits at the top right, wide enough for its longest name (6 px per character)
+    legend_x = w - right - max(120, 6 * max((len(n) for n in series), default=0) + 30)
     for i, (name, (xs, vals)) in enumerate(series.items()):
         colour = tuple(int(255 * c) for c in PALETTE[i % len(PALETTE)])
         pts = [px(float(a), float(b)) for a, b in zip(xs, vals, strict=True)
@@ -110,6 +112,6 @@ def xy_plot(
         for xx, yy in pts:
             draw.ellipse([xx - 3, yy - 3, xx + 3, yy + 3], fill=colour)
         ly = top + 8 + 16 * i
-        draw.line([(w - right - 120, ly + 6), (w - right - 100, ly + 6)], fill=colour, width=2)
-        draw.text((w - right - 94, ly), name, fill=(0, 0, 0))
+        draw.line([(legend_x, ly + 6), (legend_x + 20, ly + 6)], fill=colour, width=2)
+        draw.text((legend_x + 26, ly), name, fill=(0, 0, 0))
     return np.asarray(img)
