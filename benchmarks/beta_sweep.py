@@ -8,7 +8,8 @@ run again, and a finished run is skipped. Each finished run is then scored on th
 against the original at sigma 0 (8 orbit views at 320x240) and the PSNR lost under latent noise of sigma 0.1
 and 0.3 (4 views at 320x240), both with ``splatfield.vae.latent_space.robustness`` (what ``splatfield vae
 robustness`` runs); plus the trainer's validation metrics on 2,000 random Gaussians of the realistic band
-spread (``val_seed`` 4321). The scores are cached in ``<run-id>/v_eval.json`` for the V they were measured on.
+spread (``val_seed`` 4321). The scores are cached in ``<run-id>/v_eval.json`` for the V and the model file
+they were measured on.
 
 The report (``<docs>/beta_sweep_sh<D>.{csv,png,md}``; every run of that degree under ``<out>`` scored on the
 same V) has the curve of fidelity against the loss at sigma 0.3, one line per model and recipe, the shipped
@@ -22,6 +23,9 @@ point of each model by the rule of section 5 (``splatfield.vae.selection``), and
 
 ``--shard I/N`` trains and scores every N-th run only (two processes on two cores: ``--shard 0/2`` and
 ``--shard 1/2``, each with ``OMP_NUM_THREADS=1``); the report then covers every run scored so far.
+``--skip-eval`` trains only; ``--skip-train --score-all`` scores every finished run of the degree under
+``--out``, whatever spec made it; ``--seeds 0,1,2`` adds the noise floor's seeds (into an ``--out`` of their
+own, so that short runs never compete in the selection). docs/PROTOCOL.md's "Launching" has the real sweep.
 """
 
 from __future__ import annotations
@@ -30,11 +34,13 @@ import argparse
 import csv
 import hashlib
 import io
+import itertools
 import json
 import math
 import os
 import shlex
 import shutil
+import statistics
 import sys
 import time
 from dataclasses import dataclass
@@ -43,6 +49,7 @@ from pathlib import Path
 import splatfield  # noqa: F401  (first: its OpenMP wait policy must precede torch, imported where needed)
 from splatfield._atomic import atomic_write
 from splatfield.vae.convergence import doubling_converged, last_val_loss
+from splatfield.vae.provenance import file_sha256
 from splatfield.vae.selection import MAX_LOSS_01_DB, MAX_LOSS_03_DB, RunScore, select_shipped
 from splatfield.vae.train import MODEL_FILE, TrainConfig, evaluate, load_model, train
 from splatfield.vae.validation_set import ValidationSet, build_validation_set, write_training_pool
@@ -65,8 +72,7 @@ BAND_SH_STD = (0.13, 0.13, 0.16)
 SH_CHANNEL_CORR = 0.8
 
 # The recipe of docs/TRAINING.md (session 3), with the view-dependent colour path of the SF-VAE.
-COMMON = dict(batch_size=256, lr=1e-3, seed=0, val_every=400, ckpt_every=100, warmup_steps=60, val_size=500,
-              log_every=10)
+COMMON = dict(batch_size=256, lr=1e-3, seed=0, warmup_steps=60, val_size=500)
 SFVAE = dict(model="sfvae", loss="chamfer", lam=2.0, matching="direction", pooling="max+mean", geometry="affine",
              colour_input="sh", colour_head="sh")
 PARAM = {"theta": dict(model="param", loss="none", theta_weight=1.0),
@@ -106,6 +112,13 @@ def matched_param_width(sfvae_fields: dict) -> int:
     return ParamVAE(sf.sh_degree, sf.latent_dim, None, sf.param_depth, target_params=target).config["hidden_width"]
 
 
+def log_cadence(steps: int) -> dict[str, int]:
+    """docs/TRAINING.md's cadence (log every 10 steps, validate every 400, checkpoint every 100) up to 3200 steps;
+    longer runs log 320 rows, validate 8 times and checkpoint 32 times, so that a baseline of 100x the steps keeps
+    a log.csv of tens of kB and does not spend its time writing checkpoints."""
+    return {"log_every": max(10, steps // 320), "val_every": max(400, steps // 8), "ckpt_every": max(100, steps // 32)}
+
+
 def build_runs(a: argparse.Namespace, pool: list[Path]) -> list[Run]:
     """Every run of the spec, SF-VAE runs first, in a fixed order (the shards split it)."""
     base = {**COMMON, **(QUICK if a.quick else {}), "sh_degree": a.sh_degree, "device": a.device}
@@ -122,21 +135,17 @@ def build_runs(a: argparse.Namespace, pool: list[Path]) -> list[Run]:
     for model in a.models:
         variants = ["field"] if model == "sfvae" else a.param_loss
         steps_list = a.steps if model == "sfvae" else (a.param_steps or a.steps)
-        for variant in variants:
-            for vw in a.view_weight:
-                if vw > 0 and a.sh_degree == 0:
-                    continue  # there is no view-dependent colour at SH 0
-                for steps in steps_list:
-                    for beta in a.betas:
-                        fields = {**(sf_fields if model == "sfvae" else {**base, **PARAM[variant],
-                                                                          "param_width": width}),
-                                  "view_weight": vw, "beta": beta, "steps": steps}
-                        run_id = f"{model}-sh{a.sh_degree}-{variant}-vw{vw:g}-b{beta:g}-s{steps}{tag}"
-                        runs.append(Run(run_id, model, variant, vw, beta, steps, TrainConfig(**fields)))
-    if a.shard is not None:
-        i, n = a.shard
-        runs = [r for k, r in enumerate(runs) if k % n == i]
-    return runs
+        # there is no view-dependent colour at SH 0: view_weight is 0 there
+        weights = sorted({vw if a.sh_degree > 0 else 0.0 for vw in a.view_weight})
+        for variant, vw, steps, seed, beta in itertools.product(variants, weights, steps_list, a.seeds, a.betas):
+            fields = {**(sf_fields if model == "sfvae" else {**base, **PARAM[variant], "param_width": width}),
+                      "view_weight": vw, "beta": beta, "steps": steps, "seed": seed}
+            if not a.quick:
+                fields.update(log_cadence(steps))
+            run_id = (f"{model}-sh{a.sh_degree}-{variant}-vw{vw:g}-b{beta:g}-s{steps}{tag}"
+                      + (f"-seed{seed}" if seed else ""))
+            runs.append(Run(run_id, model, variant, vw, beta, steps, TrainConfig(**fields)))
+    return runs if a.shard is None else runs[a.shard[0]::a.shard[1]]
 
 
 # ------------------------------------------------------------------------------------------------ training
@@ -209,9 +218,10 @@ def score_run(run_dir: Path, vset: ValidationSet, key: str, a: argparse.Namespac
     from splatfield.vae.latent_space import robustness
 
     cache = run_dir / EVAL_FILE
+    model_sha = file_sha256(run_dir / MODEL_FILE)
     if cache.is_file():
         cached = json.loads(cache.read_text())
-        if cached.get("v_key") == key:
+        if cached.get("v_key") == key and cached.get("model_sha256") == model_sha:
             return cached
     codec = load(run_dir)
     config = TrainConfig.from_json(run_dir / "config.json")
@@ -227,7 +237,7 @@ def score_run(run_dir: Path, vset: ValidationSet, key: str, a: argparse.Namespac
               f"{SIGMAS[0]} / {SIGMAS[1]}", flush=True)
     model, _ = load_model(run_dir / MODEL_FILE)
     random_v = evaluate(model, realistic_gaussians(config.sh_degree, a.quick), config, torch.device("cpu"))
-    result = {"v_key": key, "run": run_dir.name, "scenes": scenes,
+    result = {"v_key": key, "model_sha256": model_sha, "run": run_dir.name, "scenes": scenes,
               "fidelity": sum(v["psnr"] for v in scenes.values()) / len(scenes),
               "loss_01": sum(v["loss_01"] for v in scenes.values()) / len(scenes),
               "loss_03": sum(v["loss_03"] for v in scenes.values()) / len(scenes),
@@ -239,16 +249,23 @@ def score_run(run_dir: Path, vset: ValidationSet, key: str, a: argparse.Namespac
     return result
 
 
-def score_runs(runs: list[Run], out: Path, vset: ValidationSet, key: str, a: argparse.Namespace) -> None:
-    for k, run in enumerate(runs, 1):
-        run_dir = out / run.run_id
+def score_runs(run_ids: list[str], out: Path, vset: ValidationSet, key: str, a: argparse.Namespace) -> None:
+    for k, run_id in enumerate(run_ids, 1):
+        run_dir = out / run_id
+        head = f"[{k}/{len(run_ids)}] {run_id}"
         if not (run_dir / MODEL_FILE).is_file():
-            print(f"[{k}/{len(runs)}] {run.run_id}: not finished, not scored", flush=True)
+            print(f"{head}: not finished, not scored", flush=True)
             continue
-        print(f"[{k}/{len(runs)}] {run.run_id}: scoring on V ({len(vset.scenes)} scenes)", flush=True)
+        print(f"{head}: scoring on V ({len(vset.scenes)} scenes)", flush=True)
         r = score_run(run_dir, vset, key, a)
-        print(f"[{k}/{len(runs)}] {run.run_id}: fidelity {r['fidelity']:.2f} dB, loss {r['loss_01']:.2f} / "
-              f"{r['loss_03']:.2f} dB", flush=True)
+        print(f"{head}: fidelity {r['fidelity']:.2f} dB, loss {r['loss_01']:.2f} / {r['loss_03']:.2f} dB", flush=True)
+
+
+def finished_runs(out: Path, sh_degree: int, shard: tuple[int, int] | None) -> list[str]:
+    """Every finished run of this degree under ``out`` (``--score-all``), sharded like the spec's runs."""
+    ids = [p.name for p in sorted(out.iterdir()) if (p / MODEL_FILE).is_file()
+           and TrainConfig.from_json(p / "config.json").sh_degree == sh_degree]
+    return ids if shard is None else ids[shard[0]::shard[1]]
 
 
 # ------------------------------------------------------------------------------------------------ report
@@ -271,6 +288,7 @@ def collect(out: Path, sh_degree: int, key: str) -> tuple[list[dict], list[str]]
         rv = score["random_realistic"]
         rows.append({"run": run_dir.name, "model": config.model, "variant": variant,
                      "view_weight": config.view_weight, "beta": config.beta, "steps": config.total_steps,
+                     "seed": config.seed,
                      "samples": config.total_steps * config.batch_size,
                      "train_minutes": float(log[-1]["elapsed_s"]) / 60 if log else float("nan"),
                      "fidelity_db": score["fidelity"], "loss_01_db": score["loss_01"], "loss_03_db": score["loss_03"],
@@ -288,21 +306,36 @@ def recipe(row: dict) -> str:
 
 def convergence_lines(rows: list[dict]) -> list[str]:
     """The doubling test for every (recipe but steps, beta) trained at S and 2S."""
-    by = {(r["model"], r["variant"], r["view_weight"], r["beta"], r["steps"]): r for r in rows}
+    by = {(r["model"], r["variant"], r["view_weight"], r["beta"], r["seed"], r["steps"]): r for r in rows}
     lines = []
-    for (model, variant, vw, beta, steps), r in sorted(by.items()):
-        r2 = by.get((model, variant, vw, beta, 2 * steps))
+    for (model, variant, vw, beta, seed, steps), r in sorted(by.items()):
+        r2 = by.get((model, variant, vw, beta, seed, 2 * steps))
         if r2 is None:
             continue
         d = doubling_converged(r["fidelity_db"], r2["fidelity_db"], r["val_loss"], r2["val_loss"])
-        lines.append(f"| {model} {variant} vw{vw:g} beta {beta:g} | {steps} vs {2 * steps} | "
+        lines.append(f"| {model} {variant} vw{vw:g} beta {beta:g} seed {seed} | {steps} vs {2 * steps} | "
                      f"{d.score_gain_db:+.3f} | {-100 * d.loss_drop:+.2f}% | {'yes' if d.converged else 'no'} |")
     return lines
 
 
-CSV_FIELDS = ("run", "model", "variant", "view_weight", "beta", "steps", "samples", "train_minutes", "fidelity_db",
-              "loss_01_db", "loss_03_db", "val_loss", "realistic_w2", "realistic_sh_r2_dc", "realistic_sh_r2_rest",
-              "shipped")
+def noise_floor_lines(rows: list[dict]) -> list[str]:
+    """Seed spread (sample std over seeds) of each recipe, beta and length trained with more than one seed."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault((recipe(r), r["beta"]), []).append(r)
+    lines = []
+    for (rec, beta), rs in sorted(groups.items()):
+        if len({r["seed"] for r in rs}) < 2:
+            continue
+        std = {k: statistics.stdev(r[k] for r in rs) for k in ("fidelity_db", "loss_01_db", "loss_03_db")}
+        lines.append(f"| {rec} beta {beta:g} | {len(rs)} | {std['fidelity_db']:.3f} | {std['loss_01_db']:.3f} | "
+                     f"{std['loss_03_db']:.3f} |")
+    return lines
+
+
+CSV_FIELDS = ("run", "model", "variant", "view_weight", "beta", "steps", "seed", "samples", "train_minutes",
+              "fidelity_db", "loss_01_db", "loss_03_db", "val_loss", "realistic_w2", "realistic_sh_r2_dc",
+              "realistic_sh_r2_rest", "shipped")
 
 
 def write_report(rows: list[dict], stale: list[str], vset: ValidationSet, docs: Path, a: argparse.Namespace,
@@ -369,6 +402,10 @@ def write_report(rows: list[dict], stale: list[str], vset: ValidationSet, docs: 
     if conv:
         lines += ["", "Doubling test (section 3: converged when 2S gains < 0.2 dB on V and < 2% validation loss):\n",
                   "| recipe | steps | V gain (dB) | val. loss change | converged |", "|---|---|---:|---:|---|", *conv]
+    floor = noise_floor_lines(rows)
+    if floor:
+        lines += ["", "Noise floor (section 3: seed spread, sample std in dB; differences under twice it are ties):\n",
+                  "| recipe | runs | fidelity | loss sigma 0.1 | loss sigma 0.3 |", "|---|---:|---:|---:|---:|", *floor]
     if stale:
         lines += ["", "Not in this report (unscored, or scored on another V): " + ", ".join(stale)]
     with atomic_write(docs / f"{stem}.md", "w") as f:
@@ -391,6 +428,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    "--quick)")
     p.add_argument("--steps", default=None, help="SF-VAE steps, comma-separated (S,2S for the doubling test); "
                    "default 3200 (12,24 with --quick)")
+    p.add_argument("--seeds", default="0", help="run seeds, comma-separated (the noise floor of section 3: 0,1,2 "
+                   "at 800 steps, into its own --out)")
     p.add_argument("--param-steps", default=None, help="baseline steps, comma-separated (default: --steps)")
     p.add_argument("--batch-size", type=int, default=None, help="default 256 (16 with --quick)")
     p.add_argument("--band-sh-std", type=float, nargs=3, default=list(BAND_SH_STD))
@@ -407,8 +446,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--height", type=int, default=None, help="default 240 (48 with --quick)")
     p.add_argument("--device", default="auto")
     p.add_argument("--shard", default=None, help="I/N: only every N-th run, starting at the I-th")
-    p.add_argument("--skip-train", action="store_true")
-    p.add_argument("--skip-eval", action="store_true")
+    p.add_argument("--skip-train", action="store_true", help="score and report the runs already trained")
+    p.add_argument("--skip-eval", action="store_true", help="train only (no scoring, no report)")
+    p.add_argument("--score-all", action="store_true",
+                   help="score every finished run of --sh-degree under --out (sharded by --shard), not the spec's")
     p.add_argument("--report-only", action="store_true", help="= --skip-train --skip-eval")
     p.add_argument("--quick", action="store_true", help="tiny smoke configuration: a minute or two")
     a = p.parse_args(argv)
@@ -422,6 +463,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     a.betas = _floats(a.betas) if a.betas else ([1e-4, 1e-2] if a.quick else list(BETAS))
     a.steps = _ints(a.steps) if a.steps else ([12, 24] if a.quick else [3200])
     a.param_steps = _ints(a.param_steps) if a.param_steps else None
+    a.seeds = _ints(a.seeds)
     if a.shard is not None:
         i, _, n = a.shard.partition("/")
         if not (i.isdigit() and n.isdigit() and 0 <= int(i) < int(n)):
@@ -453,10 +495,13 @@ def main(argv: list[str] | None = None) -> None:
     a.out.mkdir(parents=True, exist_ok=True)
     if not a.skip_train:
         train_runs(runs, a.out)
+    if a.skip_eval and not a.report_only:
+        return  # training only: V and the report wait for a later call
     vset = load_v(a)
     key = v_key(vset, a)
     if not a.skip_eval:
-        score_runs(runs, a.out, vset, key, a)
+        ids = finished_runs(a.out, a.sh_degree, a.shard) if a.score_all else [r.run_id for r in runs]
+        score_runs(ids, a.out, vset, key, a)
     rows, stale = collect(a.out, a.sh_degree, key)
     if not rows:
         print("no scored runs to report yet", flush=True)

@@ -8,6 +8,12 @@ asset; not one of the four evaluation scenes), the SH-3 validation scenes of ``v
 procedural example scene. The evaluation scenes (biker, tile_lod1, tile_lod2, fruit_drops) are never read.
 
     .venv/bin/python benchmarks/sh_spread.py            # prints a markdown table (docs/VIEW_COLOUR.md)
+    .venv/bin/python benchmarks/sh_spread.py --val-dir runs/val    # with the fitted scenes of PROTOCOL.md
+
+With ``--val-dir``, the fitted validation scenes there (``temple.ply``, ``figurine.ply``: PROTOCOL.md section 1)
+are measured too, and the spread pooled over the real scenes (tiny_sh3 and the fitted ones; the generated scenes'
+spread was set by hand, so it is left out) is printed as the ``--band-sh-std`` / ``--sh-channel-corr`` values of
+``benchmarks/beta_sweep.py`` (PROTOCOL.md section 2).
 """
 
 from __future__ import annotations
@@ -43,13 +49,24 @@ def band_stats(sh: torch.Tensor) -> list[dict]:
     return rows
 
 
-def scenes() -> dict[str, sf.Splats]:
+def real_scenes(val_dir: Path | None) -> dict[str, sf.Splats]:
+    """The real non-evaluation SH-3 scenes present: tiny_sh3 and the fitted scenes in ``val_dir``."""
+    from splatfield.vae.validation_set import fitted_paths
+
     out = {}
     tiny = DATA / "tiny_sh3.compressed.ply"
     if tiny.exists():
         out["tiny_sh3.compressed.ply (real, 64 splats)"] = sf.load(tiny)
     else:
         print(f"(no {tiny}: set SPLATFIELD_DATA; the real scene is left out)", file=sys.stderr)
+    for path in fitted_paths(val_dir).values():
+        s = sf.load(path)
+        out[f"{path} (fitted, {len(s):,} splats)"] = s
+    return out
+
+
+def scenes(val_dir: Path | None = None) -> dict[str, sf.Splats]:
+    out = real_scenes(val_dir)
     out["validation capture_like(12000, 3, seed=2)"] = capture_like(12000, 3, seed=2)
     out["validation capture_like(3000, 3, seed=3)"] = capture_like(3000, 3, seed=3)
     out["splatfield.example.example_scene(3, seed=6)"] = example_scene(3, seed=6)
@@ -57,12 +74,24 @@ def scenes() -> dict[str, sf.Splats]:
 
 
 def main() -> None:
+    import argparse
+
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--val-dir", type=Path, default=None, help="folder of the fitted validation scenes (runs/val)")
+    a = p.parse_args()
     print("| scene | band | coefficient std | channel correlation | median band norm | zero share |")
     print("|---|---:|---:|---:|---:|---:|")
-    for name, s in scenes().items():
+    for name, s in scenes(a.val_dir).items():
         for r in band_stats(s.sh):
             print(f"| {name} | {r['band']} | {r['std']:.4f} | {r['channel_corr']:.3f} | {r['median_norm']:.4f} | "
                   f"{r['zero_share']:.3f} |")
+    if a.val_dir is not None:
+        real = [s.sh for s in real_scenes(a.val_dir).values() if s.sh_degree == 3]
+        if real:
+            pooled = band_stats(torch.cat(real))
+            std = " ".join(f"{r['std']:.3f}" for r in pooled)
+            corr = sum(r["channel_corr"] for r in pooled) / len(pooled)
+            print(f"\npooled over the {len(real)} real scene(s): --band-sh-std {std} --sh-channel-corr {corr:.2f}")
 
 
 if __name__ == "__main__":
