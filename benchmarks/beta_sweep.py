@@ -209,20 +209,29 @@ def realistic_gaussians(sh_degree: int, quick: bool):
     return validation_splats(64 if quick else REALISTIC_SIZE, sh_degree, REALISTIC_SEED, dist)
 
 
+def cached_score(run_dir: Path, key: str) -> dict | None:
+    """The run's ``v_eval.json`` if it was measured on V ``key`` with the model file now in the run, else None."""
+    cache = run_dir / EVAL_FILE
+    if not cache.is_file():
+        return None
+    cached = json.loads(cache.read_text())
+    fresh = cached.get("v_key") == key and cached.get("model_sha256") == file_sha256(run_dir / MODEL_FILE)
+    return cached if fresh else None
+
+
 def score_run(run_dir: Path, vset: ValidationSet, key: str, a: argparse.Namespace) -> dict:
-    """V scores of one finished run (cached in ``v_eval.json`` for ``key``)."""
+    """V scores of one finished run, measured (and cached in ``v_eval.json``) unless cached for ``key``."""
     import torch
 
     from splatfield.orbit import orbit_cameras
     from splatfield.vae import load
     from splatfield.vae.latent_space import robustness
 
+    cached = cached_score(run_dir, key)
+    if cached is not None:
+        return cached
     cache = run_dir / EVAL_FILE
     model_sha = file_sha256(run_dir / MODEL_FILE)
-    if cache.is_file():
-        cached = json.loads(cache.read_text())
-        if cached.get("v_key") == key and cached.get("model_sha256") == model_sha:
-            return cached
     codec = load(run_dir)
     config = TrainConfig.from_json(run_dir / "config.json")
     scenes = {}
@@ -256,6 +265,9 @@ def score_runs(run_ids: list[str], out: Path, vset: ValidationSet, key: str, a: 
         if not (run_dir / MODEL_FILE).is_file():
             print(f"{head}: not finished, not scored", flush=True)
             continue
+        if cached_score(run_dir, key) is not None:
+            print(f"{head}: already scored on this V", flush=True)
+            continue
         print(f"{head}: scoring on V ({len(vset.scenes)} scenes)", flush=True)
         r = score_run(run_dir, vset, key, a)
         print(f"{head}: fidelity {r['fidelity']:.2f} dB, loss {r['loss_01']:.2f} / {r['loss_03']:.2f} dB", flush=True)
@@ -276,9 +288,8 @@ def collect(out: Path, sh_degree: int, key: str) -> tuple[list[dict], list[str]]
         config = TrainConfig.from_json(run_dir / "config.json")
         if config.sh_degree != sh_degree:
             continue
-        cache = run_dir / EVAL_FILE
-        score = json.loads(cache.read_text()) if cache.is_file() else None
-        if score is None or score.get("v_key") != key:
+        score = cached_score(run_dir, key) if (run_dir / MODEL_FILE).is_file() else None
+        if score is None:
             stale.append(run_dir.name)
             continue
         with (run_dir / "log.csv").open(newline="") as f:
