@@ -186,6 +186,7 @@ def load_v(a: argparse.Namespace) -> ValidationSet:
     vset = build_validation_set(generated, DATA, a.val_dir, log=lambda m: print(m, flush=True))
     if a.quick:
         vset.scenes = {k: v[:QUICK_SCENE_SPLATS] for k, v in vset.scenes.items()}
+        print(f"--quick: every V scene cut to its first {QUICK_SCENE_SPLATS} splats", flush=True)
     if not vset.scenes:
         raise SystemExit("V is empty: no validation scene could be built")
     return vset
@@ -392,6 +393,8 @@ def write_report(rows: list[dict], stale: list[str], vset: ValidationSet, docs: 
              f"mean PSNR at sigma 0 over V's scenes ({a.views} orbit views at {a.width}x{a.height}); loss: PSNR lost "
              f"at latent noise sigma 0.1 / 0.3 ({a.robust_views} views), means over the same scenes.\n",
              "V: " + ", ".join(f"`{n}` ({len(s):,} splats)" for n, s in vset.scenes.items()) + ".\n"]
+    if vset.files:
+        lines.append("Files read (SHA-256): " + ", ".join(f"`{p}` {h[:16]}" for p, h in vset.files.items()) + ".\n")
     if vset.skipped:
         lines.append("Skipped (not present): " + "; ".join(vset.skipped) + ".\n")
     if any(n.startswith("gen/") for n in vset.scenes):

@@ -9,6 +9,7 @@ import torch
 
 from splatfield.io import load, save
 from splatfield.vae.data import random_training_splats
+from splatfield.vae.provenance import file_sha256
 from splatfield.vae.validation_set import (
     EVALUATION_SCENES,
     EvaluationDataError,
@@ -105,6 +106,9 @@ def test_build_holds_generated_tiny_and_fitted_halves_with_rotations(tmp_path):
     assert [len(v.scenes[k]) for k in ("fit/temple", "fit/temple/rx90", "fit/temple/ry90")] == [10, 10, 10]
     assert len(v.skipped) == 1 and "figurine" in v.skipped[0] and "not found" in v.skipped[0]
     assert any("skipped fit/figurine" in m for m in messages)
+    assert v.files == {str(data / "scenes" / "tiny_sh3.compressed.ply"):
+                       file_sha256(data / "scenes" / "tiny_sh3.compressed.ply"),
+                       str(val / "temple.ply"): file_sha256(val / "temple.ply")}
 
     # the training pool is the other half of the same file, and only that
     pool = write_training_pool(val, tmp_path / "pool", data)

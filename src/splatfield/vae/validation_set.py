@@ -30,6 +30,7 @@ import torch
 
 from ..errors import SplatfieldError
 from ..splats import Splats
+from .provenance import file_sha256
 
 # PROTOCOL.md section 1: the shared scenes no choice may look at (biker.spz is biker in another format).
 EVALUATION_SCENES = ("biker.compressed.ply", "biker.spz", "tile_lod1_sh3.ply", "tile_lod2_sh3.ply",
@@ -93,10 +94,11 @@ def rotated(splats: Splats, degrees: Sequence[float]) -> Splats:
 
 @dataclass
 class ValidationSet:
-    """V's scenes by name, where each came from, and what was skipped and why."""
+    """V's scenes by name, where each came from, the SHA-256 of every file read, and what was skipped and why."""
 
     scenes: dict[str, Splats] = field(default_factory=dict)
     sources: dict[str, str] = field(default_factory=dict)
+    files: dict[str, str] = field(default_factory=dict)  # path -> SHA-256 (a remade fitted scene can be checked)
     skipped: list[str] = field(default_factory=list)
 
     def add(self, name: str, splats: Splats, source: str) -> None:
@@ -153,6 +155,7 @@ def build_validation_set(
     tiny = data / "scenes" / TINY_SCENE if data is not None else None
     if tiny is not None and tiny.is_file():
         out.add("tiny_sh3", _load_scene(tiny), str(tiny))
+        out.files[str(tiny)] = file_sha256(tiny)
     else:
         out.skipped.append(f"tiny_sh3: {tiny or TINY_SCENE} not found (set SPLATFIELD_DATA to the shared data folder)")
     present = fitted_paths(val_dir, fitted)
@@ -164,6 +167,7 @@ def build_validation_set(
                                "docs/PROTOCOL.md section 1)")
             continue
         _check_not_evaluation_bytes(path, data)
+        out.files[str(path)] = file_sha256(path)
         _, half = split_half(_load_scene(path))
         source = f"{path}, validation half (seed {SPLIT_SEED})"
         out.add(f"fit/{name}", half, source)
