@@ -51,7 +51,7 @@ from splatfield._atomic import atomic_write
 from splatfield.vae.convergence import doubling_converged, last_val_loss
 from splatfield.vae.provenance import file_sha256
 from splatfield.vae.selection import MAX_LOSS_01_DB, MAX_LOSS_03_DB, RunScore, select_shipped
-from splatfield.vae.train import MODEL_FILE, TrainConfig, evaluate, load_model, train
+from splatfield.vae.train import _RUNTIME_FIELDS, MODEL_FILE, TrainConfig, evaluate, load_model, train
 from splatfield.vae.validation_set import ValidationSet, build_validation_set, write_training_pool
 
 HERE = Path(__file__).resolve().parent
@@ -86,12 +86,7 @@ QUICK_SCENE_SPLATS = 400
 
 @dataclass(frozen=True)
 class Run:
-    run_id: str
-    model: str       # "sfvae" or "param"
-    variant: str     # "field" (SF-VAE), "theta" / "field" / "both" (baseline)
-    view_weight: float
-    beta: float
-    steps: int
+    run_id: str      # <model>-sh<D>-<variant>-vw<view_weight>-b<beta>-s<steps>[-pool<f>][-seed<n>]
     config: TrainConfig
 
 
@@ -120,7 +115,7 @@ def log_cadence(steps: int) -> dict[str, int]:
 
 
 def build_runs(a: argparse.Namespace, pool: list[Path]) -> list[Run]:
-    """Every run of the spec, SF-VAE runs first, in a fixed order (the shards split it)."""
+    """Every run of the spec, in a fixed order (models as in --models; the shards split it)."""
     base = {**COMMON, **(QUICK if a.quick else {}), "sh_degree": a.sh_degree, "device": a.device}
     if a.batch_size is not None:
         base["batch_size"] = a.batch_size
@@ -144,17 +139,19 @@ def build_runs(a: argparse.Namespace, pool: list[Path]) -> list[Run]:
                 fields.update(log_cadence(steps))
             run_id = (f"{model}-sh{a.sh_degree}-{variant}-vw{vw:g}-b{beta:g}-s{steps}{tag}"
                       + (f"-seed{seed}" if seed else ""))
-            runs.append(Run(run_id, model, variant, vw, beta, steps, TrainConfig(**fields)))
+            runs.append(Run(run_id, TrainConfig(**fields)))
     return runs if a.shard is None else runs[a.shard[0]::a.shard[1]]
 
 
 # ------------------------------------------------------------------------------------------------ training
 def is_finished(run_dir: Path, config: TrainConfig) -> bool:
-    """Whether ``run_dir`` holds the final model of exactly ``config`` (runtime fields aside)."""
+    """Whether ``run_dir`` holds the final model of exactly ``config``, apart from the fields the trainer lets
+    a resumed run change (logging cadence, device): those do not change the trajectory."""
     if not (run_dir / MODEL_FILE).is_file():
         return False
     saved = load_model(run_dir / MODEL_FILE)[1].get("train_config", {})
-    return {**saved, "device": config.device} == config.to_dict()
+    mine = config.to_dict()
+    return all(saved.get(k) == v for k, v in mine.items() if k not in _RUNTIME_FIELDS)
 
 
 def train_runs(runs: list[Run], out: Path) -> None:
@@ -199,15 +196,17 @@ def v_key(vset: ValidationSet, a: argparse.Namespace) -> str:
         s = vset.scenes[name]
         h.update(f"{name}|{len(s)}|{s.sh_degree}|".encode())
         h.update(s.means.double().sum().numpy().tobytes() + s.sh.double().abs().sum().numpy().tobytes())
-    h.update(f"{a.views}|{a.robust_views}|{a.width}|{a.height}|{SIGMAS}|{a.quick}".encode())
+    h.update(f"{a.views}|{a.robust_views}|{a.width}|{a.height}|{SIGMAS}|{a.quick}|{list(a.band_sh_std)}|"
+             f"{a.sh_channel_corr}".encode())
     return h.hexdigest()[:16]
 
 
-def realistic_gaussians(sh_degree: int, quick: bool):
+def realistic_gaussians(sh_degree: int, a: argparse.Namespace):
+    """V's second random set: the authors' distribution with the measured band spread (--band-sh-std)."""
     from splatfield.vae.data import GaussianDistribution, validation_splats
 
-    dist = GaussianDistribution(band_sh_std=BAND_SH_STD, sh_channel_corr=SH_CHANNEL_CORR)
-    return validation_splats(64 if quick else REALISTIC_SIZE, sh_degree, REALISTIC_SEED, dist)
+    dist = GaussianDistribution(band_sh_std=tuple(a.band_sh_std), sh_channel_corr=a.sh_channel_corr)
+    return validation_splats(64 if a.quick else REALISTIC_SIZE, sh_degree, REALISTIC_SEED, dist)
 
 
 def cached_score(run_dir: Path, key: str) -> dict | None:
@@ -246,7 +245,7 @@ def score_run(run_dir: Path, vset: ValidationSet, key: str, a: argparse.Namespac
         print(f"    {name}: {fid:.2f} dB, loses {rob[0] - rob[1]:.2f} / {rob[0] - rob[2]:.2f} dB at sigma "
               f"{SIGMAS[0]} / {SIGMAS[1]}", flush=True)
     model, _ = load_model(run_dir / MODEL_FILE)
-    random_v = evaluate(model, realistic_gaussians(config.sh_degree, a.quick), config, torch.device("cpu"))
+    random_v = evaluate(model, realistic_gaussians(config.sh_degree, a), config, torch.device("cpu"))
     result = {"v_key": key, "model_sha256": model_sha, "run": run_dir.name, "scenes": scenes,
               "fidelity": sum(v["psnr"] for v in scenes.values()) / len(scenes),
               "loss_01": sum(v["loss_01"] for v in scenes.values()) / len(scenes),
