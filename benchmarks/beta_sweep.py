@@ -472,11 +472,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     bad += [v for v in a.param_loss if v not in PARAM_VARIANTS]
     if bad:
         p.error(f"unknown model or loss variant: {', '.join(bad)}")
-    a.view_weight = _floats(a.view_weight)
-    a.betas = _floats(a.betas) if a.betas else ([1e-4, 1e-2] if a.quick else list(BETAS))
-    a.steps = _ints(a.steps) if a.steps else ([12, 24] if a.quick else [3200])
-    a.param_steps = _ints(a.param_steps) if a.param_steps else None
-    a.seeds = _ints(a.seeds)
+    try:
+        a.view_weight = _floats(a.view_weight)
+        a.betas = _floats(a.betas) if a.betas else ([1e-4, 1e-2] if a.quick else list(BETAS))
+        a.steps = _ints(a.steps) if a.steps else ([12, 24] if a.quick else [3200])
+        a.param_steps = _ints(a.param_steps) if a.param_steps else None
+        a.seeds = _ints(a.seeds)
+    except ValueError as e:
+        p.error(f"--view-weight, --betas, --steps, --param-steps and --seeds take comma-separated numbers ({e})")
     if a.shard is not None:
         i, _, n = a.shard.partition("/")
         if not (i.isdigit() and n.isdigit() and 0 <= int(i) < int(n)):
