@@ -3,7 +3,7 @@ scenes that no design choice was made on; writes the figures into docs/LOD.md (b
 
 For every scene and for 50%, 25% and 10% of its splats (n = the rounded count, the same for every method):
 
-- ours: `splatfield lod decimate SRC OUT.ply n` (and at 10% also with `--finetune 200`);
+- ours: `splatfield lod decimate SRC OUT.ply n`, and the same with `--finetune 200`;
 - splat-transform: `splat-transform -g cpu -w SRC -d n OUT.ply` (its default, uniform decimation) and
   `... --decimate-adaptive n ...` (its other mode, reported so that it gets its best);
 - pruning to n by opacity (the n most opaque) and by significance (LightGaussian's score,
@@ -14,9 +14,11 @@ wall times of the whole command, Python / node start-up included, on a machine s
 upper bounds. The level-of-detail rows time `splatfield lod build SRC T.lod` and cut the tree for compare's
 cameras (`splatfield lod cut T.lod CUT.ply --cameras cams.json --tau PX`), measured with the same compare.
 
-    python benchmarks/bench_lod.py [--scenes biker tile_lod1 ... validation] [--resume] [--report-only]
+    python benchmarks/bench_lod.py [--scenes biker tile_lod1 ... validation] [--resume [--add-finetuned]]
+                                   [--report-only]
 
-Results are saved after every scene (docs/lod/results.json); ``--resume`` keeps the scenes already there.
+Results are saved after every scene (docs/lod/results.json); ``--resume`` keeps the scenes already there
+(``--add-finetuned`` measures the fine-tuned rows they lack, for results saved before every fraction had one).
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ ST = Path(os.environ.get("SPLAT_TRANSFORM", ROOT / "node_modules" / ".bin" / "sp
 SHARED = {"biker": "biker.compressed.ply", "tile_lod1": "tile_lod1_sh3.ply", "tile_lod2": "tile_lod2_sh3.ply",
           "fruit_drops": "fruit_drops_sh3.ply"}
 FRACTIONS = (0.5, 0.25, 0.1)
-FINETUNE = {0.1: 200}
+FINETUNE_STEPS = 200
 TAUS = (16.0, 32.0, 64.0, 128.0)
 
 
@@ -91,12 +93,7 @@ def measure_fraction(name: str, src: Path, work: Path, total: int, f: float, sco
     out = work / f"ours_{n}.ply"
     _, dt = _sf(["lod", "decimate", str(src), str(out), str(n)])
     add("splatfield lod decimate", out, f"splatfield lod decimate {src.name} out.ply {n}", dt)
-    if f in FINETUNE:
-        steps = FINETUNE[f]
-        out = work / f"ours_ft_{n}.ply"
-        _, dt = _sf(["lod", "decimate", str(src), str(out), str(n), "--finetune", str(steps)])
-        add(f"splatfield lod decimate --finetune {steps}", out,
-            f"splatfield lod decimate {src.name} out.ply {n} --finetune {steps}", dt)
+    rows.append(measure_finetuned(name, src, work, n, f))
     for mode in ("-d", "--decimate-adaptive"):
         out = work / f"st{mode}_{n}.ply"
         shown = f"splat-transform -g cpu -w {src.name} {mode} {n} out.ply"
@@ -109,6 +106,33 @@ def measure_fraction(name: str, src: Path, work: Path, total: int, f: float, sco
         sf.save(scene[keep], out)
         add(label, out, f"keep the {n} highest by {label.split()[0]} (python, in this script)", None)
     return rows
+
+
+FINETUNED = f"splatfield lod decimate --finetune {FINETUNE_STEPS}"
+
+
+def measure_finetuned(name: str, src: Path, work: Path, n: int, f: float) -> dict:
+    """Ours with the self-distillation refinement, as a row like measure_fraction's."""
+    out = work / f"ours_ft_{n}.ply"
+    _, dt = _sf(["lod", "decimate", str(src), str(out), str(n), "--finetune", str(FINETUNE_STEPS)])
+    if (got := _count(out)) != n:
+        raise RuntimeError(f"lod decimate --finetune wrote {got} splats, not {n}")
+    row = {"fraction": f, "count": n, "label": FINETUNED, "seconds": dt, **_compare(src, out),
+           "command": f"splatfield lod decimate {src.name} out.ply {n} --finetune {FINETUNE_STEPS}"}
+    print(f"  {name} {f:.0%} {FINETUNED}: {row['psnr']:.2f} dB, {dt:.1f} s", file=sys.stderr, flush=True)
+    return row
+
+
+def add_missing_finetuned(res: dict, src: Path) -> dict:
+    """``res`` (a saved scene) with a fine-tuned row at every fraction that lacks one, placed after ours."""
+    rows = list(res["rows"])
+    with tempfile.TemporaryDirectory() as tmp:
+        for f in FRACTIONS:
+            if any(r["fraction"] == f and r["label"] == FINETUNED for r in rows):
+                continue
+            at = next(i for i, r in enumerate(rows) if r["fraction"] == f and r["label"] == "splatfield lod decimate")
+            rows.insert(at + 1, measure_finetuned(res["scene"], src, Path(tmp), rows[at]["count"], f))
+    return {**res, "rows": rows}
 
 
 def measure_lod(name: str, src: Path, work: Path) -> list[dict]:
@@ -199,9 +223,15 @@ def report(results: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _verdict(psnr: float, st: float, pruning: float) -> str:
+    """The decimation bar: at least 1 dB over splat-transform -d and above the better pruning."""
+    return "met" if psnr >= st + 1.0 and psnr > pruning else "MISSED"
+
+
 def bars(results: list[dict]) -> list[str]:
     out = ["| scene | kept | ours (dB) | splat-transform -d (dB) | margin | --decimate-adaptive (dB) | "
-           "best pruning (dB) | over pruning | bar |", "|---|---|---|---|---|---|---|---|---|"]
+           "best pruning (dB) | over pruning | bar | ours fine-tuned (dB) | bar fine-tuned |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
     for res in results:
         by = {}
         for r in res["rows"]:
@@ -210,10 +240,12 @@ def bars(results: list[dict]) -> list[str]:
             ours = row["splatfield lod decimate"]["psnr"]
             st = row["splat-transform -d"]["psnr"]
             pruning = max(row["opacity pruning"]["psnr"], row["significance pruning"]["psnr"])
-            ok = ours >= st + 1.0 and ours > pruning
+            tuned = row[FINETUNED]["psnr"] if FINETUNED in row else None
             out.append(f"| {res['scene']} | {f:.0%} | {ours:.2f} | {st:.2f} | {ours - st:+.2f} | "
                        f"{row['splat-transform --decimate-adaptive']['psnr']:.2f} | {pruning:.2f} | "
-                       f"{ours - pruning:+.2f} | {'met' if ok else 'MISSED'} |")
+                       f"{ours - pruning:+.2f} | {_verdict(ours, st, pruning)} | "
+                       + (f"{tuned:.2f} | {_verdict(tuned, st, pruning)} |" if tuned is not None
+                          else "not measured | |"))
     biker = next((r for r in results if r["scene"] == "biker"), None)
     if biker is not None:
         ours = next(r for r in biker["rows"] if r["fraction"] == 0.25 and r["label"] == "splatfield lod decimate")
@@ -244,6 +276,8 @@ def main() -> None:
     p.add_argument("--scenes", nargs="*", default=[*SHARED, "validation"])
     p.add_argument("--resume", action="store_true", help="keep the scenes already in results.json")
     p.add_argument("--report-only", action="store_true", help="write the report of results.json, measure nothing")
+    p.add_argument("--add-finetuned", action="store_true",
+                   help="with --resume: measure only the fine-tuned rows that saved scenes lack")
     args = p.parse_args()
     saved = OUT / "results.json"
     if args.report_only:
@@ -262,7 +296,10 @@ def main() -> None:
             files |= validation_files(Path(keep))
         for name, path in files.items():
             print(f"{name} ...", file=sys.stderr, flush=True)
-            results.append(done[name] if name in done else bench_scene(name, path))
+            if name not in done:
+                results.append(bench_scene(name, path))
+            else:
+                results.append(add_missing_finetuned(done[name], path) if args.add_finetuned else done[name])
             OUT.mkdir(parents=True, exist_ok=True)
             tmp = saved.with_suffix(".tmp")
             tmp.write_text(json.dumps(results, indent=1))
