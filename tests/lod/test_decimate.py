@@ -83,6 +83,17 @@ def test_self_distillation_recovers_the_original():
     assert loss(tuned) < 0.5 * loss(faded)
 
 
+def test_self_distillation_keeps_its_input_when_it_does_not_improve():
+    """Started from the original itself at a learning rate far too high, the steps can only make it worse:
+    the input comes back unchanged (the same object)."""
+    s = small_scene(60, sh_degree=1, seed=3)
+    views = sf.orbit_cameras(s, 3, 48, 36)
+    with torch.no_grad():
+        targets = [sf.render(s, c).rgb.clamp(0, 1) for c in views]
+    nudged = s.replace(means=s.means + 1e-4)  # a nonzero error, so that the gradient is not zero
+    assert self_distill(nudged, s, 10, targets=targets, views=views, lr_scale=3000.0) is nudged
+
+
 @pytest.mark.parametrize(("spec", "total", "expected"),
                          [("25%", 1000, 250), ("10.5%", 1000, 105), ("100%", 7, 7), ("0%", 7, 0), (300, 1000, 300),
                           ("300", 1000, 300), (" 5 %", 100, 5)])

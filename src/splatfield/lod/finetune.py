@@ -8,6 +8,10 @@ on the L1 error of one random view per step, at a tenth of graphdeco-inria's ini
 position's relative to the scene's extent): a short run starts from a good scene, and at the full rates Adam's
 first steps move every value by a whole step (on a validation scene at 49 dB, 100 steps cost 4 dB; at a
 tenth, 150 steps gained 0.3 dB there, 0.7 dB at 41 dB and 1.3 dB at 33 dB).
+
+A scene that decimation already left nearly lossless (60-80 dB) can still come out worse (Adam's noise is
+larger than what is left to gain), so the result is kept only if its mean L1 error over every training view
+is below the input's; otherwise the input is returned. That check uses the training views only.
 """
 
 from __future__ import annotations
@@ -46,8 +50,9 @@ def self_distill(splats: Splats, original: Splats, steps: int, cameras: Sequence
         lr_scale: multiplies every learning rate (RATE_FACTOR x graphdeco-inria's).
         on_step: called with (step, loss) after each step.
 
-    Returns the refined splats (float32 on the CPU), or ``splats`` unchanged when ``steps`` is 0 or the loss
-    stops being finite.
+    Returns the refined splats (float32 on the CPU), or ``splats`` unchanged when ``steps`` is 0, the loss
+    stops being finite, or the refined splats match the targets no better than ``splats`` (mean L1 error over
+    every training view).
     """
     if steps < 0:
         raise ValueError(f"fine-tuning steps must be >= 0, got {steps}")
@@ -94,4 +99,15 @@ def self_distill(splats: Splats, original: Splats, steps: int, cameras: Sequence
         out = current().detach()
     if not all(torch.isfinite(getattr(out, f)).all() for f in FIELD_NAMES):
         return splats
+    if _mean_error(out, cams, targets) >= _mean_error(s, cams, targets):
+        return splats
     return out.replace(extras=dict(splats.extras)) if splats.extras else out
+
+
+def _mean_error(splats: Splats, cams: Sequence[Camera], targets: Sequence[Tensor]) -> float:
+    """Mean L1 error of ``splats``' renders against ``targets`` over all of ``cams``."""
+    from ..render import render
+
+    with torch.no_grad():
+        errors = [float((render(splats, c).rgb - t).abs().mean()) for c, t in zip(cams, targets, strict=True)]
+    return sum(errors) / len(errors)
