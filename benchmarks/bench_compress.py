@@ -23,7 +23,6 @@ import argparse
 import json
 import os
 import shlex
-import subprocess
 import sys
 import tempfile
 import time
@@ -31,6 +30,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
+from _commands import run_timed, splatfield_timed  # noqa: E402
+
 DATA = Path(os.environ.get("SPLATFIELD_DATA", ROOT.parent / "shared" / "data")) / "scenes"
 OUT = ROOT / "docs" / "compression"
 # splat-transform from the repository's npm install, or wherever SPLAT_TRANSFORM points
@@ -40,21 +41,8 @@ SHARED = {"biker": "biker.compressed.ply", "tile_lod1": "tile_lod1_sh3.ply", "ti
 SWEEP = (35.0, 40.0, 50.0, 55.0)
 
 
-def _run(cmd: list[str], shown: str) -> tuple[str, float]:
-    t = time.perf_counter()
-    res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
-    dt = time.perf_counter() - t
-    if res.returncode != 0:
-        raise RuntimeError(f"`{shown}` failed: {res.stderr.strip()[-500:]}")
-    return res.stdout, dt
-
-
-def _sf(args: list[str]) -> tuple[str, float]:
-    return _run([sys.executable, "-m", "splatfield.cli", *args], "splatfield " + " ".join(args))
-
-
 def _compare(original: Path, decoded: Path) -> dict:
-    out, _ = _sf(["compare", str(original), str(decoded), "--json"])
+    out, _ = splatfield_timed(["compare", str(original), str(decoded), "--json"])
     return json.loads(out)
 
 
@@ -64,10 +52,10 @@ def _name(p: Path) -> str:
 
 def measure_ours(src: Path, work: Path, label: str, options: list[str]) -> dict:
     dst = work / f"{label}.sfz"
-    out, dt = _sf(["compress", str(src), str(dst), *options, "--json"])
+    out, dt = splatfield_timed(["compress", str(src), str(dst), *options, "--json"])
     r = json.loads(out)
     back = work / f"{label}.ply"
-    _, dt_dec = _sf(["convert", str(dst), str(back)])
+    _, dt_dec = splatfield_timed(["convert", str(dst), str(back)])
     import splatfield as sf
 
     t = time.perf_counter()
@@ -84,10 +72,10 @@ def measure_peer(src: Path, work: Path, fmt: str) -> dict:
     enc = work / f"peer.{fmt}"
     args = [str(ST), *(["-g", "cpu"] if fmt == "sog" else []), "-w", str(src), str(enc)]
     shown = f"splat-transform {'-g cpu ' if fmt == 'sog' else ''}-w {_name(src)} peer.{fmt}"
-    _, dt = _run(args, shown)
+    _, dt = run_timed(args, shown)
     decoded = enc if fmt == "compressed.ply" else work / f"peer_{fmt}.ply"
     if fmt != "compressed.ply":
-        _run([str(ST), "-w", str(enc), str(decoded)], f"splat-transform -w peer.{fmt} peer_{fmt}.ply")
+        run_timed([str(ST), "-w", str(enc), str(decoded)], f"splat-transform -w peer.{fmt} peer_{fmt}.ply")
     cmp = _compare(src, decoded)
     return {"label": {"sog": "SOG", "spz": "SPZ", "compressed.ply": "compressed PLY"}[fmt],
             "command": f"{shown}; splatfield compare {_name(src)} <decoded>", "bytes": enc.stat().st_size,

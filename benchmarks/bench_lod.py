@@ -27,7 +27,6 @@ import argparse
 import json
 import os
 import shlex
-import subprocess
 import sys
 import tempfile
 import time
@@ -35,6 +34,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
+from _commands import run_timed, splatfield_timed  # noqa: E402
+
 DATA = Path(os.environ.get("SPLATFIELD_DATA", ROOT.parent / "shared" / "data")) / "scenes"
 OUT = ROOT / "docs" / "lod"
 DOC = ROOT / "docs" / "LOD.md"
@@ -47,21 +48,8 @@ FINETUNE_STEPS = 200
 TAUS = (16.0, 32.0, 64.0, 128.0)
 
 
-def _run(cmd: list[str], shown: str) -> tuple[str, float]:
-    t = time.perf_counter()
-    res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
-    dt = time.perf_counter() - t
-    if res.returncode != 0:
-        raise RuntimeError(f"`{shown}` failed: {res.stderr.strip()[-500:]}")
-    return res.stdout, dt
-
-
-def _sf(args: list[str]) -> tuple[str, float]:
-    return _run([sys.executable, "-m", "splatfield.cli", *args], "splatfield " + " ".join(args))
-
-
 def _compare(src: Path, out: Path) -> dict:
-    text, _ = _sf(["compare", str(src), str(out), "--json"])
+    text, _ = splatfield_timed(["compare", str(src), str(out), "--json"])
     r = json.loads(text)
     return {"psnr": r["psnr"], "ssim": r["ssim"], "lpips": r["lpips"]}
 
@@ -91,13 +79,13 @@ def measure_fraction(name: str, src: Path, work: Path, total: int, f: float, sco
         print(f"  {name} {f:.0%} {label}: {r['psnr']:.2f} dB, {seconds or 0:.1f} s", file=sys.stderr, flush=True)
 
     out = work / f"ours_{n}.ply"
-    _, dt = _sf(["lod", "decimate", str(src), str(out), str(n)])
+    _, dt = splatfield_timed(["lod", "decimate", str(src), str(out), str(n)])
     add("splatfield lod decimate", out, f"splatfield lod decimate {src.name} out.ply {n}", dt)
     rows.append(measure_finetuned(name, src, work, n, f))
     for mode in ("-d", "--decimate-adaptive"):
         out = work / f"st{mode}_{n}.ply"
         shown = f"splat-transform -g cpu -w {src.name} {mode} {n} out.ply"
-        _, dt = _run([str(ST), "-g", "cpu", "-w", str(src), mode, str(n), str(out)], shown)
+        _, dt = run_timed([str(ST), "-g", "cpu", "-w", str(src), mode, str(n), str(out)], shown)
         add(f"splat-transform {mode}", out, shown, dt)
     scene = sf.load(src)
     for label, score in (("opacity pruning", scene.opacity_logits.numpy()), ("significance pruning", scores["sig"])):
@@ -114,7 +102,7 @@ FINETUNED = f"splatfield lod decimate --finetune {FINETUNE_STEPS}"
 def measure_finetuned(name: str, src: Path, work: Path, n: int, f: float) -> dict:
     """Ours with the self-distillation refinement, as a row like measure_fraction's."""
     out = work / f"ours_ft_{n}.ply"
-    _, dt = _sf(["lod", "decimate", str(src), str(out), str(n), "--finetune", str(FINETUNE_STEPS)])
+    _, dt = splatfield_timed(["lod", "decimate", str(src), str(out), str(n), "--finetune", str(FINETUNE_STEPS)])
     if (got := _count(out)) != n:
         raise RuntimeError(f"lod decimate --finetune wrote {got} splats, not {n}")
     row = {"fraction": f, "count": n, "label": FINETUNED, "seconds": dt, **_compare(src, out),
@@ -139,13 +127,13 @@ def measure_lod(name: str, src: Path, work: Path) -> list[dict]:
     import splatfield as sf
 
     tree = work / "tree.lod"
-    _, build_s = _sf(["lod", "build", str(src), str(tree)])
+    _, build_s = splatfield_timed(["lod", "build", str(src), str(tree)])
     cams = work / "cams.json"
     sf.save_cameras(sf.orbit_cameras(sf.load(src), 8, 640, 480), cams)  # compare's default views
     rows = [{"label": "build", "command": f"splatfield lod build {src.name} tree.lod", "seconds": build_s}]
     for tau in TAUS:
         out = work / f"cut_{tau:g}.ply"
-        _, dt = _sf(["lod", "cut", str(tree), str(out), "--cameras", str(cams), "--tau", f"{tau:g}"])
+        _, dt = splatfield_timed(["lod", "cut", str(tree), str(out), "--cameras", str(cams), "--tau", f"{tau:g}"])
         rows.append({"label": f"cut tau={tau:g}", "tau": tau, "count": _count(out), "seconds": dt,
                      "command": f"splatfield lod cut tree.lod cut.ply --cameras cams.json --tau {tau:g}",
                      **_compare(src, out)})
