@@ -25,3 +25,15 @@ def grid_scene(side: int = 8, sh_degree: int = 0) -> Splats:
     return Splats(means=means, quats=torch.tensor([[1.0, 0, 0, 0]]).repeat(n, 1),
                   log_scales=torch.tensor([[math.log(0.05), math.log(0.05), math.log(0.005)]]).repeat(n, 1),
                   opacity_logits=torch.full((n,), math.log(0.9 / 0.1)), sh=sh)
+
+
+def leaves_under(tree, rows) -> list[int]:
+    """The leaf nodes below the nodes ``rows`` of a MergeTree (a node that is a leaf counts itself), sorted."""
+    out, stack = [], list(rows)
+    while stack:
+        k = stack.pop()
+        if tree.children[k, 0] < 0:
+            out.append(k)
+        else:
+            stack.extend(tree.children[k])
+    return sorted(out)

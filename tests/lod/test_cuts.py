@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from _lod_scenes import small_scene
+from _lod_scenes import leaves_under, small_scene
 
 from splatfield import Camera
 from splatfield.lod import build_tree, cut, projected_sizes, view_cut
@@ -19,17 +19,6 @@ def tree():
 def _camera(eye, target=(0.0, 0.0, 0.0), size=(160, 120)):
     return Camera.look_at(np.array(eye, dtype=float), np.array(target, dtype=float), np.array([0.0, -1.0, 0.0]),
                           size[0], size[1], 50.0)
-
-
-def _leaves_under(tree, rows):
-    out, stack = [], list(rows)
-    while stack:
-        k = stack.pop()
-        if tree.children[k, 0] < 0:
-            out.append(k)
-        else:
-            stack.extend(tree.children[k])
-    return sorted(out)
 
 
 def test_tau_zero_gives_the_leaves(tree):
@@ -49,7 +38,7 @@ def test_a_huge_tau_gives_the_root(tree):
 def test_a_cut_covers_every_leaf_once_and_coarsens_with_tau(tree, tau):
     cams = [_camera((0, 0, 6)), _camera((5, -2, 1))]
     rows = view_cut(tree, cams, tau)
-    assert _leaves_under(tree, rows) == list(range(150))
+    assert leaves_under(tree, rows) == list(range(150))
     assert len(view_cut(tree, cams, 2 * tau)) <= len(rows)
     # every chosen merged node is small enough; its parent (if any) was too big in some camera
     sizes = projected_sizes(tree.bounds[rows], cams)

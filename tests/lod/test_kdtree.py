@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from _lod_scenes import small_scene
+from _lod_scenes import leaves_under, small_scene
 
 from splatfield.lod import build_kd_tree, moment_match
 
@@ -15,22 +15,11 @@ def tree():
     return build_kd_tree(small_scene(101), spread=0.0)
 
 
-def _leaves_under(tree, i):
-    stack, out = [i], []
-    while stack:
-        k = stack.pop()
-        if tree.children[k, 0] < 0:
-            out.append(k)
-        else:
-            stack.extend(tree.children[k])
-    return sorted(out)
-
-
 def test_one_root_and_median_splits(tree):
     assert tree.num_nodes == 201 and len(tree.roots) == 1
     means = small_scene(101).means.numpy()
     for i in range(101, 201):
-        left, right = (_leaves_under(tree, c) for c in tree.children[i])
+        left, right = (leaves_under(tree, [c]) for c in tree.children[i])
         assert abs(len(left) - len(right)) <= 1  # the median
         both = left + right
         extent = means[both].max(0) - means[both].min(0)
@@ -43,7 +32,7 @@ def test_every_node_is_the_moment_match_of_its_leaves(tree):
     s = small_scene(101)
     for i in (101, 150, int(tree.roots[0])):
         group = np.full(101, -1)
-        group[_leaves_under(tree, i)] = 0
+        group[leaves_under(tree, [i])] = 0
         expected = moment_match(s, group).to(dtype=torch.float64)
         got = tree.splats([i]).to(dtype=torch.float64)
         torch.testing.assert_close(got.means, expected.means, rtol=0, atol=1e-6)
@@ -54,7 +43,7 @@ def test_every_node_is_the_moment_match_of_its_leaves(tree):
 def test_frontier_has_exactly_the_count_and_covers_every_leaf_once(tree, count):
     rows = tree.frontier(count)
     assert len(rows) == count
-    covered = np.concatenate([_leaves_under(tree, r) for r in rows])
+    covered = np.concatenate([leaves_under(tree, [r]) for r in rows])
     assert sorted(covered.tolist()) == list(range(101))
     with pytest.raises(ValueError):
         tree.frontier(102)
