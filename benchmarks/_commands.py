@@ -1,10 +1,13 @@
-"""Timed commands for the benchmarks that report each number beside the command that made it."""
+"""Timed commands, and the resumable per-scene loop, of the benchmarks that report each number beside the command
+that made it."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -24,3 +27,20 @@ def run_timed(cmd: list[str], shown: str) -> tuple[str, float]:
 def splatfield_timed(args: list[str]) -> tuple[str, float]:
     """``splatfield ARGS`` as a subprocess of this Python (start-up included in the seconds)."""
     return run_timed([sys.executable, "-m", "splatfield.cli", *args], "splatfield " + " ".join(args))
+
+
+def measure_scenes(files: dict[str, Path], saved: Path, resume: bool,
+                   measure: Callable[[str, Path, dict | None], dict]) -> list[dict]:
+    """``measure(name, path, previous)`` for every scene of ``files`` in order, ``previous`` being the scene's
+    result in ``saved`` when ``resume`` (else None); the results so far are written to ``saved`` (temp file,
+    then rename) after every scene, so that a run cut short goes on with ``resume``."""
+    done = {r["scene"]: r for r in json.loads(saved.read_text())} if resume and saved.exists() else {}
+    results = []
+    for name, path in files.items():
+        print(f"{name} ...", file=sys.stderr, flush=True)
+        results.append(measure(name, path, done.get(name)))
+        saved.parent.mkdir(parents=True, exist_ok=True)
+        tmp = saved.with_suffix(".tmp")
+        tmp.write_text(json.dumps(results, indent=1))
+        tmp.replace(saved)
+    return results

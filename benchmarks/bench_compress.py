@@ -30,7 +30,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
-from _commands import run_timed, splatfield_timed  # noqa: E402
+from _commands import measure_scenes, run_timed, splatfield_timed  # noqa: E402
 
 DATA = Path(os.environ.get("SPLATFIELD_DATA", ROOT.parent / "shared" / "data")) / "scenes"
 OUT = ROOT / "docs" / "compression"
@@ -213,19 +213,12 @@ def main() -> None:
         report(json.loads(saved.read_text()))
         return
     resume = args.resume or os.environ.get("BENCH_RESUME") == "1"
-    done = {r["scene"]: r for r in json.loads(saved.read_text())} if resume and saved.exists() else {}
-    results = []
     with tempfile.TemporaryDirectory() as keep:
         files = {k: DATA / v for k, v in SHARED.items() if k in args.scenes and (DATA / v).exists()}
         if "validation" in args.scenes:
             files |= validation_files(Path(keep))
-        for name, path in files.items():
-            print(f"{name} ...", file=sys.stderr, flush=True)
-            results.append(done[name] if name in done else bench_scene(name, path, len(sf.load(path)), args))
-            OUT.mkdir(parents=True, exist_ok=True)
-            tmp = saved.with_suffix(".tmp")
-            tmp.write_text(json.dumps(results, indent=1))
-            tmp.replace(saved)
+        results = measure_scenes(files, saved, resume, lambda name, path, previous: previous or bench_scene(
+            name, path, len(sf.load(path)), args))
     report(results)
 
 

@@ -34,7 +34,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
-from _commands import run_timed, splatfield_timed  # noqa: E402
+from _commands import measure_scenes, run_timed, splatfield_timed  # noqa: E402
 
 DATA = Path(os.environ.get("SPLATFIELD_DATA", ROOT.parent / "shared" / "data")) / "scenes"
 OUT = ROOT / "docs" / "lod"
@@ -276,22 +276,17 @@ def main() -> None:
     if not ST.exists():
         print(f"skipped: {ST} not found (npm install)")
         return
-    done = {r["scene"]: r for r in json.loads(saved.read_text())} if args.resume and saved.exists() else {}
-    results = []
+
+    def measure(name: str, path: Path, previous: dict | None) -> dict:
+        if previous is None:
+            return bench_scene(name, path)
+        return add_missing_finetuned(previous, path) if args.add_finetuned else previous
+
     with tempfile.TemporaryDirectory() as keep:
         files = {k: DATA / v for k, v in SHARED.items() if k in args.scenes and (DATA / v).exists()}
         if "validation" in args.scenes:
             files |= validation_files(Path(keep))
-        for name, path in files.items():
-            print(f"{name} ...", file=sys.stderr, flush=True)
-            if name not in done:
-                results.append(bench_scene(name, path))
-            else:
-                results.append(add_missing_finetuned(done[name], path) if args.add_finetuned else done[name])
-            OUT.mkdir(parents=True, exist_ok=True)
-            tmp = saved.with_suffix(".tmp")
-            tmp.write_text(json.dumps(results, indent=1))
-            tmp.replace(saved)
+        results = measure_scenes(files, saved, args.resume, measure)
     text = report(results)
     write_doc(text)
     print(text)
