@@ -14,11 +14,11 @@ wall times of the whole command, Python / node start-up included, on a machine s
 upper bounds. The level-of-detail rows time `splatfield lod build SRC T.lod` and cut the tree for compare's
 cameras (`splatfield lod cut T.lod CUT.ply --cameras cams.json --tau PX`), measured with the same compare.
 
-    python benchmarks/bench_lod.py [--scenes biker tile_lod1 ... validation] [--resume [--add-finetuned]]
+    python benchmarks/bench_lod.py [--scenes biker tile_lod1 ... validation] [--resume [--redo-ours]]
                                    [--report-only]
 
 Results are saved after every scene (docs/lod/results.json); ``--resume`` keeps the scenes already there
-(``--add-finetuned`` measures the fine-tuned rows they lack, for results saved before every fraction had one).
+(``--redo-ours`` measures our rows of them again and keeps the peers', after a change to decimation alone).
 """
 
 from __future__ import annotations
@@ -111,16 +111,27 @@ def measure_finetuned(name: str, src: Path, work: Path, n: int, f: float) -> dic
     return row
 
 
-def add_missing_finetuned(res: dict, src: Path) -> dict:
-    """``res`` (a saved scene) with a fine-tuned row at every fraction that lacks one, placed after ours."""
+def remeasure_ours(res: dict, src: Path) -> dict:
+    """``res`` (a saved scene) with our rows (decimation, fine-tuned, the library timing) measured again and
+    the peers' and pruning rows kept: for a change to ``splatfield.lod.decimate`` alone."""
+    import splatfield as sf
+
     rows = list(res["rows"])
     with tempfile.TemporaryDirectory() as tmp:
-        for f in FRACTIONS:
-            if any(r["fraction"] == f and r["label"] == FINETUNED for r in rows):
-                continue
-            at = next(i for i, r in enumerate(rows) if r["fraction"] == f and r["label"] == "splatfield lod decimate")
-            rows.insert(at + 1, measure_finetuned(res["scene"], src, Path(tmp), rows[at]["count"], f))
-    return {**res, "rows": rows}
+        work = Path(tmp)
+        for i, r in enumerate(rows):
+            if r["label"] == "splatfield lod decimate":
+                out = work / "ours.ply"
+                _, dt = splatfield_timed(["lod", "decimate", str(src), str(out), str(r["count"])])
+                if (got := _count(out)) != r["count"]:
+                    raise RuntimeError(f"lod decimate wrote {got} splats, not {r['count']}")
+                rows[i] = {**r, "seconds": dt, **_compare(src, out)}
+                print(f"  {res['scene']} {r['fraction']:.0%} ours: {rows[i]['psnr']:.2f} dB, {dt:.1f} s",
+                      file=sys.stderr, flush=True)
+            elif r["label"] == FINETUNED:
+                rows[i] = measure_finetuned(res["scene"], src, work, r["count"], r["fraction"])
+    library = library_seconds(sf.load(src)) if res["library_seconds_25"] is not None else None
+    return {**res, "rows": rows, "library_seconds_25": library, "ours_measured_again": True}
 
 
 def measure_lod(name: str, src: Path, work: Path) -> list[dict]:
@@ -194,6 +205,9 @@ def report(results: list[dict]) -> str:
     ]
     for res in results:
         lines += ["", f"### {res['scene']} ({res['file']}, {res['splats']:,} splats, SH degree {res['sh_degree']})", ""]
+        if res.get("ours_measured_again"):
+            lines += ["Our two rows per fraction were measured again (`--resume --redo-ours`) after a change to "
+                      "decimation alone; the other rows come from the earlier full run.", ""]
         lines += ["| kept | method | PSNR (dB) | SSIM | LPIPS | seconds | command |", "|---|---|---|---|---|---|---|"]
         for r in res["rows"]:
             secs = f"{r['seconds']:.1f}" if r["seconds"] is not None else ""
@@ -264,8 +278,8 @@ def main() -> None:
     p.add_argument("--scenes", nargs="*", default=[*SHARED, "validation"])
     p.add_argument("--resume", action="store_true", help="keep the scenes already in results.json")
     p.add_argument("--report-only", action="store_true", help="write the report of results.json, measure nothing")
-    p.add_argument("--add-finetuned", action="store_true",
-                   help="with --resume: measure only the fine-tuned rows that saved scenes lack")
+    p.add_argument("--redo-ours", action="store_true",
+                   help="with --resume: measure our rows of the saved scenes again, keep the peers' rows")
     args = p.parse_args()
     saved = OUT / "results.json"
     if args.report_only:
@@ -280,7 +294,7 @@ def main() -> None:
     def measure(name: str, path: Path, previous: dict | None) -> dict:
         if previous is None:
             return bench_scene(name, path)
-        return add_missing_finetuned(previous, path) if args.add_finetuned else previous
+        return remeasure_ours(previous, path) if args.redo_ours else previous
 
     with tempfile.TemporaryDirectory() as keep:
         files = {k: DATA / v for k, v in SHARED.items() if k in args.scenes and (DATA / v).exists()}

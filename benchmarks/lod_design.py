@@ -1,13 +1,14 @@
 """The design choices of `splatfield.lod.decimate`, measured on the generated validation scenes
 (benchmarks/validation_scenes.py: never the shared evaluation scenes).
 
-Each variant changes one choice of the default and decimates every validation scene to 50%, 25% and 10% of
-its splats; fidelity is the mean PSNR over compare's default views (8 orbit views, 640x480, framed on the
-original) of the decimated scene against the original, as `splatfield compare` computes it (without its
-SSIM / LPIPS, which the choices were not made on). Peers for context: splat-transform 3.7 `-d` and
+Each variant changes one choice of the default's merging-only candidate (deletion share 0; the rows of the
+default's three candidates alone show what choosing among them adds) and decimates every validation scene to 50%,
+25% and 10% of its splats; fidelity is the mean PSNR over compare's default views (8 orbit views, 640x480, framed
+on the original) of the decimated scene against the original, as `splatfield compare` computes it (without its SSIM
+/ LPIPS, which the choices were not made on). Peers for context: splat-transform 3.7 `-d` and
 `--decimate-adaptive`, and pruning to the same count by opacity and by significance (LightGaussian's score,
-splatfield.compress.significance). The table's last column is the worst margin over the better of
-splat-transform -d and significance pruning.
+splatfield.compress.significance). The table's last column is the worst margin over the better of splat-transform
+-d and significance pruning.
 
     python benchmarks/lod_design.py [--resume] [--finetune]
 
@@ -48,7 +49,7 @@ def psnr_of(reference_renders: list[torch.Tensor], cams, scene) -> float:
 
 def variants() -> dict[str, Callable]:
     from splatfield.lod import build_kd_tree, decimate, merge_pairwise
-    from splatfield.lod.decimate import NEGLIGIBLE, _without_negligible, significance
+    from splatfield.lod.decimate import NEGLIGIBLE, _deleted, _merged, _without_negligible, significance
 
     def pairwise(s, n, sig, *, negligible=NEGLIGIBLE, use_mass=True, **kw):
         keep = _without_negligible(sig, len(s) - n, negligible)
@@ -67,9 +68,16 @@ def variants() -> dict[str, Callable]:
         sig = global_significance(s, significance_cameras(s, views, *size))
         return pairwise(s, n, sig)
 
+    def one_share(s, n, sig, share):
+        keep = _deleted(sig, len(s) - n, share)
+        return _merged(s[torch.from_numpy(keep)], sig[keep], n, "pairwise", lambda *_: None)
+
     del significance  # the variants get the default significance from run()
     return {
         "default (decimate)": lambda s, n, sig: decimate(s, n),
+        "merging only (deletion share 0)": lambda s, n, sig: one_share(s, n, sig, 0.0),
+        "deletion share 0.5 only": lambda s, n, sig: one_share(s, n, sig, 0.5),
+        "deletion only (share 1: pruning by significance)": lambda s, n, sig: one_share(s, n, sig, 1.0),
         "half per generation": lambda s, n, sig: pairwise(s, n, sig, per_generation=0.5),
         "a tenth per generation": lambda s, n, sig: pairwise(s, n, sig, per_generation=0.1),
         "merge weights as mass (no views)": lambda s, n, sig: pairwise(s, n, sig, use_mass=False),
@@ -110,7 +118,7 @@ def peers(s, n, work: Path, name: str) -> dict[str, Callable]:
 
 
 def run(args) -> dict:
-    from validation_scenes import validation_set
+    from validation_scenes import tile_like, validation_set
 
     import splatfield as sf
     from splatfield.lod.decimate import significance
@@ -118,6 +126,7 @@ def run(args) -> dict:
     saved = OUT / "design.json"
     results = json.loads(saved.read_text()) if args.resume and saved.exists() else {}
     scenes = validation_set()
+    scenes["tile_like_s7"] = tile_like(20000, seed=7)  # the codec's design scene too (benchmarks/codec_design.py)
     with tempfile.TemporaryDirectory() as tmp:
         for name, s in scenes.items():
             cams = sf.orbit_cameras(s, 8, 640, 480)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import math
 
 import numpy as np
@@ -12,9 +13,11 @@ from _lod_scenes import grid_scene, small_scene
 import splatfield as sf
 from splatfield.errors import SplatValidationError
 from splatfield.lod import decimate, self_distill, target_count
-from splatfield.lod.decimate import NEGLIGIBLE, _without_negligible
+from splatfield.lod.decimate import NEGLIGIBLE, SELECTION_STRIDE, _deleted, _without_negligible, significance_views
 from splatfield.lod.moments import spread_saturated, surface
 from splatfield.lod.pairwise import SPREAD
+
+decimate_module = importlib.import_module("splatfield.lod.decimate")  # the name is also the function's
 
 
 @pytest.mark.parametrize("n", [1, 37, 150, 299])
@@ -51,6 +54,37 @@ def test_negligible_splats_go_first_and_no_more_than_asked():
     assert NEGLIGIBLE * sig.mean() > 0.002
     np.testing.assert_array_equal(_without_negligible(sig, 10), [True, False, True, False, True, False])
     np.testing.assert_array_equal(_without_negligible(sig, 2), [True, False, True, False, True, True])
+
+
+def test_a_share_of_one_is_pruning_by_significance():
+    """Share 1 deletes every splat to go, the least significant first; share 0.5 half of them (the negligible
+    ones counted)."""
+    sig = np.array([5.0, 0.0, 2.0, 4.0, 3.0, 1.0, 6.0, 0.001])
+    np.testing.assert_array_equal(_deleted(sig, 4, 1.0), [True, False, False, True, True, False, True, False])
+    np.testing.assert_array_equal(_deleted(sig, 4, 0.5), [True, False, True, True, True, True, True, False])
+    np.testing.assert_array_equal(_deleted(sig, 4, 0.0), _without_negligible(sig, 4))
+
+
+def test_the_candidate_closest_to_the_original_is_kept(monkeypatch):
+    """decimate returns, of its candidates (one per deletion share), the one whose renders on every third
+    significance view are closest to the original's: no single share does better there."""
+    s = small_scene(300, seed=4)
+    n = 90
+    views = significance_views(s)[::SELECTION_STRIDE]
+
+    def err(x):
+        with torch.no_grad():
+            return sum(float(((sf.render(x, c).rgb.clamp(0, 1) - sf.render(s, c).rgb.clamp(0, 1)) ** 2).mean())
+                       for c in views)
+
+    chosen = decimate(s, n)
+    singles = []
+    for share in decimate_module.DELETION_SHARES:
+        monkeypatch.setattr(decimate_module, "DELETION_SHARES", (share,))
+        singles.append(decimate(s, n))
+    errors = [err(x) for x in singles]
+    assert err(chosen) == pytest.approx(min(errors), rel=1e-6)
+    assert len({round(e, 12) for e in errors}) > 1  # the shares differ here: the choice is a real one
 
 
 def test_decimation_renders_closer_than_random_pruning():

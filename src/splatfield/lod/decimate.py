@@ -3,10 +3,16 @@
 1. Every splat's significance: the sum of alpha x transmittance over the pixels of 24 orbit views at three
    elevations (:mod:`splatfield.compress.significance`, at 320x240: a quarter of the pixels at little loss). It
    is what each splat contributes to the images, occlusion included, which no view-independent weight knows.
-2. Splats contributing less than :data:`NEGLIGIBLE` of the mean significance are deleted, least first (at
-   most as many as the count asks to remove): merging them would move their neighbours for nothing.
-3. The rest merge pairwise, cheapest first (:func:`splatfield.lod.pairwise.merge_pairwise`), with the
-   significance as the cost's mass and as the moment-matching shares, until n remain.
+2. Three candidates, each removing its share d of the splats to go (:data:`DELETION_SHARES`) by deleting the
+   least significant, and the rest by merging. Before either, splats contributing less than
+   :data:`NEGLIGIBLE` of the mean significance are deleted, least first (at most as many as the count asks
+   to remove): merging them would move their neighbours for nothing. The merging is pairwise, cheapest first
+   (:func:`splatfield.lod.pairwise.merge_pairwise`), with the significance as the cost's mass and as the
+   moment-matching shares, until n remain. d = 0 merges all the rest; d = 1 is pruning by significance.
+3. The candidate whose renders are closest to the original's (mean squared error) on every third
+   significance view is kept: where the scene has splats that vanish without a trace (hidden, redundant),
+   deleting them beats merging, elsewhere merging wins; no one share does best on every validation scene
+   (docs/LOD.md).
 4. Optionally ``finetune_steps`` of self-distillation against the original's renders
    (:func:`splatfield.lod.finetune.self_distill`).
 
@@ -16,6 +22,7 @@ nodes; on the validation scenes it scores below the pairwise merging (docs/LOD.m
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Callable, Sequence
 
@@ -24,6 +31,7 @@ import torch
 
 from ..camera import Camera
 from ..compress.significance import global_significance, significance_cameras
+from ..render import render
 from ..splats import Splats
 from .finetune import self_distill
 from .kdtree import build_kd_tree
@@ -33,6 +41,8 @@ METHODS = ("pairwise", "kd")
 SIGNIFICANCE_VIEWS = 24
 SIGNIFICANCE_SIZE = (320, 240)
 NEGLIGIBLE = 0.03  # of the mean significance; chosen on the validation scenes (docs/LOD.md)
+DELETION_SHARES = (0.0, 0.5, 1.0)  # of the removal done by deletion; the candidates, chosen on the validation scenes
+SELECTION_STRIDE = 3  # the candidates are compared on every third significance view
 
 ProgressCallback = Callable[[str, int, int], None]
 
@@ -59,11 +69,16 @@ def target_count(spec: str | int | float, total: int) -> int:
     return n
 
 
+def significance_views(splats: Splats, cameras: Sequence[Camera] = ()) -> list[Camera]:
+    """The views decimation weighs: :data:`SIGNIFICANCE_VIEWS` orbit views at :data:`SIGNIFICANCE_SIZE`, then
+    ``cameras``."""
+    return significance_cameras(splats, SIGNIFICANCE_VIEWS, *SIGNIFICANCE_SIZE, cameras)
+
+
 def significance(splats: Splats, cameras: Sequence[Camera] = (),
                  on_view: Callable[[int], None] | None = None) -> np.ndarray:
     """(N,) every splat's summed alpha x transmittance over the significance views (and ``cameras``)."""
-    cams = significance_cameras(splats, SIGNIFICANCE_VIEWS, *SIGNIFICANCE_SIZE, cameras)
-    return global_significance(splats, cams, on_view)
+    return global_significance(splats, significance_views(splats, cameras), on_view)
 
 
 def decimate(splats: Splats, n: int, finetune_steps: int = 0, method: str = "pairwise",
@@ -99,26 +114,60 @@ def decimate(splats: Splats, n: int, finetune_steps: int = 0, method: str = "pai
     source = splats.detach().to("cpu").without_extras()
     n_views = SIGNIFICANCE_VIEWS + len(cameras)
     progress("significance", 0, n_views)
-    sig = significance(source, cameras, lambda i: progress("significance", i + 1, n_views))
-    keep = _without_negligible(sig, len(source) - n)
-    kept, kept_sig = source[torch.from_numpy(keep)], sig[keep]
+    cams = significance_views(source, cameras)
+    sig = global_significance(source, cams, lambda i: progress("significance", i + 1, n_views))
+    views = cams[::SELECTION_STRIDE]
+    with torch.no_grad():
+        references = [render(source, c).rgb.clamp(0, 1) for c in views]
 
-    def merging(done: int, total: int) -> None:
-        progress("merging", done, total)
+    def error(candidate: Splats) -> float:
+        with torch.no_grad():
+            return sum(float(((render(candidate, c).rgb.clamp(0, 1) - r) ** 2).mean())
+                       for c, r in zip(views, references, strict=True))
 
-    if method == "pairwise":
-        tree = merge_pairwise(kept, target=n, mass=kept_sig, on_progress=merging)
-        rows = tree.roots
-    else:
-        tree = build_kd_tree(kept, mass=kept_sig)
-        rows = tree.frontier(n)
-        merging(len(kept) - n, len(kept) - n)
-    out = tree.splats(rows, dtype=splats.dtype)
+    best, best_error, tried = source, math.inf, set()
+    for i, share in enumerate(DELETION_SHARES):
+        keep = _deleted(sig, len(source) - n, share)
+        if keep.tobytes() in tried:  # the negligible splats alone reached this share
+            continue
+        tried.add(keep.tobytes())
+        def merging(done: int, total: int, stage: str = f"merging ({i + 1} of {len(DELETION_SHARES)})") -> None:
+            progress(stage, done, total)
+
+        candidate = _merged(source[torch.from_numpy(keep)], sig[keep], n, method, merging)
+        e = error(candidate)
+        if e < best_error:
+            best, best_error = candidate, e
+    out = best
     if finetune_steps:
         progress("fine-tuning", 0, finetune_steps)
         out = self_distill(out, source, finetune_steps, cameras, seed=seed,
                            on_step=lambda step, _: progress("fine-tuning", step + 1, finetune_steps))
     return out.to(splats.device, splats.dtype)
+
+
+def _merged(kept: Splats, kept_sig: np.ndarray, n: int, method: str,
+            on_progress: Callable[[int, int], None]) -> Splats:
+    """``kept`` merged down to ``n`` Gaussians by ``method``, the significance as mass."""
+    if len(kept) == n:
+        return kept
+    if method == "pairwise":
+        tree = merge_pairwise(kept, target=n, mass=kept_sig, on_progress=on_progress)
+        return tree.splats(tree.roots, dtype=kept.dtype)
+    tree = build_kd_tree(kept, mass=kept_sig)
+    on_progress(len(kept) - n, len(kept) - n)
+    return tree.splats(tree.frontier(n), dtype=kept.dtype)
+
+
+def _deleted(sig: np.ndarray, removable: int, share: float) -> np.ndarray:
+    """(N,) keep-mask of one candidate: the negligible splats (:func:`_without_negligible`) deleted, then more of
+    the least significant until ``share`` of ``removable`` are."""
+    keep = _without_negligible(sig, removable)
+    more = int(round(share * removable)) - int((~keep).sum())
+    if more > 0:
+        order = np.argsort(sig, kind="stable")
+        keep[order[keep[order]][:more]] = False
+    return keep
 
 
 def _without_negligible(sig: np.ndarray, removable: int, fraction: float = NEGLIGIBLE) -> np.ndarray:
