@@ -8,6 +8,7 @@
     python benchmarks/codec_design.py prune        # bytes at the presets' PSNR per pruning threshold offset
     python benchmarks/codec_design.py search       # the presets' sizes with the old and the new target search
     python benchmarks/codec_design.py finetune     # fidelity before / after fine-tuning
+    python benchmarks/codec_design.py premerge     # bytes at a preset's target after merging to a fraction first
 
 Printed as markdown; docs/COMPRESSION.md quotes these tables with the command beside each.
 """
@@ -260,6 +261,40 @@ def search(args) -> None:
     pipeline.search_quality, pipeline.MAX_PRUNE_STEPS = search_quality, steps
 
 
+def premerge(args) -> None:
+    """Bytes at a preset's target (PSNR and LPIPS against the *original* on compare's default views, through the
+    pipeline's own search) when the scene is first merged to a fraction of its splats by ``lod.decimate``:
+    whether fewer, merged splats code smaller than the codec's pruning alone at equal fidelity."""
+    from validation_scenes import merged_tile, tile_like
+
+    from splatfield.compress import pipeline
+    from splatfield.compress.result import fidelity_cameras
+    from splatfield.compress.search import Fidelity, render_all
+    from splatfield.lod import decimate
+
+    scenes = {"merged_tile_s8": merged_tile(), "tile_like_s7": tile_like(20000, seed=7),
+              **validation_set(small=args.small)}
+    preset = pipeline.PRESETS[args.preset]
+    print("| scene | splats | preset | merged to | bytes | bytes / splat | ratio | pruning offset | s |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name, scene in scenes.items():
+        if args.scenes and name not in args.scenes:
+            continue
+        cams = fidelity_cameras(scene)
+        reference = render_all(scene, cams)
+        first = None
+        for f in args.fractions:
+            t = time.perf_counter()
+            merged = scene if f == 1.0 else decimate(scene, int(round(f * len(scene))))
+            fid = Fidelity(cams, reference)
+            offset, q, _, cache = pipeline._search(codec.analyse(merged), fid, preset.psnr, preset.lpips,
+                                                   preset.start, lambda _: None)
+            size = sum(len(b) for _, b in codec.to_streams(cache[q]))
+            first = first or size
+            print(f"| {name} | {len(scene)} | {args.preset} | {f:g} | {size} | {size / len(scene):.2f} | "
+                  f"{size / first:.3f} | {offset:+g} | {time.perf_counter() - t:.0f} |", flush=True)
+
+
 def prediction(args) -> None:
     """Bytes of each predicted stream with no prediction and with the codec's choice of predictor (lossless:
     the fidelity is the same, so at equal PSNR the file shrinks by exactly these bytes)."""
@@ -316,7 +351,11 @@ def finetuning(args) -> None:
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("experiment", choices=["allocation", "sweep", "rd", "coders", "predict", "prune", "search",
-                                           "finetune"])
+                                           "finetune", "premerge"])
+    p.add_argument("--preset", default="small", help="premerge: the preset whose target is met")
+    p.add_argument("--fractions", type=float, nargs="+", default=[1.0, 0.55, 0.35, 0.25],
+                   help="premerge: fractions of the splats to merge to first (1 = no merging; first = reference)")
+    p.add_argument("--scenes", nargs="*", default=[], help="premerge: only these scenes")
     p.add_argument("--steps", type=int, default=300)
     p.add_argument("--set", nargs="*", default=[], help="codec constants, e.g. STEP_POSITION=0.0156")
     p.add_argument("--settings", nargs="*", default=[], help="Settings fields, e.g. levels=1")
@@ -328,7 +367,7 @@ def main() -> None:
     args = p.parse_args()
     experiments = {"allocation": allocation, "sweep": sweep, "rd": rd, "coders": coders, "predict": prediction,
                    "prune": pruning, "search": search,
-                   "finetune": finetuning}
+                   "finetune": finetuning, "premerge": premerge}
     experiments[args.experiment](args)
 
 

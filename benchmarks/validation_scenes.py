@@ -203,6 +203,17 @@ def tile_like(n: int = 12000, seed: int = 0, keep: float = 0.3) -> Splats:
                   opacity_logits=torch.logit(alpha.clamp(1e-6, 1 - 1e-6)), sh=sh)
 
 
+def merged_tile(n: int = 18000, seed: int = 8, keep: float = 0.3) -> Splats:
+    """A level-of-detail tile made as LoD pipelines make them: a capture-like SH-3 scene of n / keep splats
+    decimated to n by splatfield's own merging (``lod.decimate``), bands 1-3 then zeroed."""
+    from splatfield.lod import decimate
+
+    s = decimate(capture_like(int(round(n / keep)), 3, seed=seed), n)
+    sh = s.sh.clone()
+    sh[:, 1:] = 0
+    return Splats(means=s.means, quats=s.quats, log_scales=s.log_scales, opacity_logits=s.opacity_logits, sh=sh)
+
+
 def _untied(s: Splats) -> Splats:
     """The scene with its centres moved by ~1e-6 of its size: the example's floor is a perfect grid whose
     splats tie exactly in depth from symmetric views, so that any reordering (Morton order) changes its
