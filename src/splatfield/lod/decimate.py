@@ -22,6 +22,7 @@ nodes; on the validation scenes it scores below the pairwise merging (docs/LOD.m
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 from collections.abc import Callable, Sequence
@@ -131,9 +132,7 @@ def decimate(splats: Splats, n: int, finetune_steps: int = 0, method: str = "pai
         if keep.tobytes() in tried:  # the negligible splats alone reached this share
             continue
         tried.add(keep.tobytes())
-        def merging(done: int, total: int, stage: str = f"merging ({i + 1} of {len(DELETION_SHARES)})") -> None:
-            progress(stage, done, total)
-
+        merging = functools.partial(progress, f"merging ({i + 1} of {len(DELETION_SHARES)})")
         candidate = _merged(source[torch.from_numpy(keep)], sig[keep], n, method, merging)
         e = error(candidate)
         if e < best_error:
