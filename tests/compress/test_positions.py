@@ -52,3 +52,16 @@ def test_chosen_cell_size_minimises_the_estimate_and_the_estimate_tracks_the_siz
 def test_bit_length_is_exact_near_powers_of_two():
     v = np.array([0, 1, 2, 3, (1 << 53) + 1, (1 << 63) - 1, 1 << 63], dtype=np.uint64)
     np.testing.assert_array_equal(positions.bit_length(v), [0, 1, 2, 2, 54, 63, 64])
+
+
+def test_a_coarse_splat_far_out_sets_the_cell_size_bound():
+    """The grid's extent is the cells' index on the finest grid (m << p), not their own index: a coarse splat
+    (p = 3) at the far end of a 2^22-step span would overflow 21-bit Morton cells at cell size 0."""
+    m = np.array([[0, 0, 0], [5, 7, 1], [2**19, 3, 0]], dtype=np.int64)
+    p = np.array([0, 0, 3])
+    bits = positions.choose_cell_bits(m, p)
+    assert bits >= 1
+    order = positions.morton_order(m, p, bits)
+    back, got_bits = positions.decode(positions.encode(m[order], p[order], bits), p[order])
+    assert got_bits == bits
+    np.testing.assert_array_equal(back, m[order])

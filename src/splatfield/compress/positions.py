@@ -93,9 +93,10 @@ def estimate_bits(m: np.ndarray, p: np.ndarray, cell_bits: int) -> float:
 def choose_cell_bits(m: np.ndarray, p: np.ndarray) -> int:
     """The cell size (in bits above the finest grid) that minimises :func:`estimate_bits`.
 
-    The cell grid must fit Morton codes (21 bits per axis), which sets the smallest candidate.
+    The cell grid must fit Morton codes (21 bits per axis), which sets the smallest candidate; the grid's extent
+    is every cell's index on the finest grid (m << p), since a coarse level's index counts coarser steps.
     """
-    top = int(m.max(initial=0)).bit_length()
+    top = int((m << p[:, None]).max(initial=0)).bit_length()
     lo = max(top - morton.MAX_BITS, 0)
     candidates = range(lo, max(top, lo) + 1)
     return min(candidates, key=lambda b: estimate_bits(m, p, b))
