@@ -6,11 +6,13 @@ Every number comes from the command printed beside it, run as a subprocess (time
 command, Python start-up included). Usage:
 
     python benchmarks/bench_compress.py [--scenes biker tile_lod1 ...] [--no-finetune] [--quick] [--resume]
+                                        [--redo small|balanced|high ...]
 
 Results are saved after every scene (docs/compression/results.json); ``--resume`` keeps the scenes already
 there instead of measuring them again (a run cut short by something else goes on where it stopped; the
 environment variable BENCH_RESUME=1 does the same for `benchmarks/run_all.py compress`). SPLAT_TRANSFORM may
-point at a splat-transform executable elsewhere than node_modules/.bin.
+point at a splat-transform executable elsewhere than node_modules/.bin. ``--resume --redo small`` measures the
+small rows of the saved scenes again and keeps the rest (after a change to that preset alone).
 
 The issue's bars: balanced >= 45 dB, LPIPS <= 0.005, <= 0.7x SOG's bytes; small >= 38 dB, LPIPS <= 0.02,
 <= 0.35x SOG; high: fidelity >= SOG's at <= SOG's bytes; biker compresses in <= 60 s (no fine-tuning),
@@ -110,6 +112,22 @@ def bench_scene(name: str, src: Path, count: int, args) -> dict:
     return {"scene": name, "file": src.name, "splats": count, "input_bytes": src.stat().st_size, "rows": rows}
 
 
+PRESET_LABELS = ("small", "balanced", "high")
+
+
+def remeasure(res: dict, src: Path, presets: list[str]) -> dict:
+    """``res`` (a saved scene) with its rows of ``presets`` measured again, the others kept: for a change to
+    those presets alone."""
+    rows = list(res["rows"])
+    with tempfile.TemporaryDirectory() as tmp:
+        for i, r in enumerate(rows):
+            if r["label"] in presets:
+                rows[i] = measure_ours(src, Path(tmp), r["label"], ["--preset", r["label"]])
+                print(f"  {res['scene']}: {r['label']} again: {rows[i]['bytes']:,} bytes, {rows[i]['psnr']:.2f} dB",
+                      file=sys.stderr, flush=True)
+    return {**res, "rows": rows, "measured_again": sorted({*presets, *res.get("measured_again", [])})}
+
+
 def _bars(results: list[dict]) -> None:
     """One line per scene and preset: the issue's bar, the measured figures, met or missed."""
     print("\n### The bars\n")
@@ -157,6 +175,9 @@ def report(results: list[dict]) -> None:
         rows, n = res["rows"], res["splats"]
         sog = next(r for r in rows if r["label"] == "SOG")
         print(f"\n### {res['scene']} ({res['file']}, {n:,} splats, input {res['input_bytes']:,} bytes)\n")
+        if res.get("measured_again"):
+            print(f"Rows {', '.join(res['measured_again'])} measured again (`--resume --redo ...`) after a change to "
+                  "those presets alone; the other rows come from the earlier full run.\n")
         print("| codec | bytes | bytes/splat | x SOG | PSNR (dB) | SSIM | LPIPS | encode s | decode s | command |")
         print("|---|---|---|---|---|---|---|---|---|---|")
         for r in rows:
@@ -202,6 +223,8 @@ def main() -> None:
     p.add_argument("--finetune-scenes", nargs="*", default=["biker", "fruit_drops"])
     p.add_argument("--resume", action="store_true", help="keep the scenes already in results.json")
     p.add_argument("--report-only", action="store_true", help="print the report of results.json, measure nothing")
+    p.add_argument("--redo", nargs="+", default=[], choices=PRESET_LABELS,
+                   help="with --resume: measure these presets' rows of the saved scenes again, keep the others")
     args = p.parse_args()
     if not ST.exists():
         print(f"skipped: {ST} not found (npm install)")
@@ -217,8 +240,13 @@ def main() -> None:
         files = {k: DATA / v for k, v in SHARED.items() if k in args.scenes and (DATA / v).exists()}
         if "validation" in args.scenes:
             files |= validation_files(Path(keep))
-        results = measure_scenes(files, saved, resume, lambda name, path, previous: previous or bench_scene(
-            name, path, len(sf.load(path)), args))
+
+        def measure(name: str, path: Path, previous: dict | None) -> dict:
+            if previous is None:
+                return bench_scene(name, path, len(sf.load(path)), args)
+            return remeasure(previous, path, args.redo) if args.redo else previous
+
+        results = measure_scenes(files, saved, resume, measure)
     report(results)
 
 

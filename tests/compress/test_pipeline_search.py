@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import torch
 from _scenes import TINY_SETTINGS, surface_scene
 
@@ -51,3 +53,21 @@ def test_the_search_prunes_more_where_that_is_smaller_at_the_target():
     q0, _ = search_quality(decode_at, Fidelity(cams, fid.reference), target, start=0.0)
     assert len(chosen) < len(fixed[q0])
     assert _bytes(chosen) < _bytes(fixed[q0])
+
+
+def test_small_keeps_a_merged_scene_where_that_is_the_smaller_file(monkeypatch):
+    """The small preset also searches the scene merged to fractions of its splats (lod.decimate), fidelity
+    measured against the original; here a merged one is smaller at the target than pruning alone."""
+    scene = surface_scene(600)
+    settings = codec.Settings(**TINY_SETTINGS)
+    merged = pipeline.compress(scene, "small", settings=settings)
+    fractions = pipeline.PRESETS["small"].merge_fractions
+    monkeypatch.setitem(pipeline.PRESETS, "small", dataclasses.replace(pipeline.PRESETS["small"], merge_fractions=()))
+    alone = pipeline.compress(scene, "small", settings=settings)
+    target = pipeline.PRESETS["small"]
+    assert merged.psnr >= target.psnr and merged.lpips <= target.lpips  # against the original
+    fraction = merged.record["merged_to"]
+    assert fraction in fractions
+    assert len(merged.decoded) <= round(fraction * len(scene))
+    assert "merged_to" not in alone.record
+    assert len(merged.data) < len(alone.data)

@@ -29,6 +29,7 @@ class Preset:
     psnr: float
     lpips: float
     start: float  # first quality the search tries (where validation scenes met the target)
+    merge_fractions: tuple[float, ...] = ()  # also searched: the scene merged to these fractions of its splats
 
 
 # small and balanced sit half a dB (and a tenth in LPIPS) inside the issue's bars (38 dB / 0.02, 45 dB / 0.005),
@@ -36,8 +37,11 @@ class Preset:
 # 1.6 dB above the best fidelity splat-transform's SOG reached on a validation scene (60.4 dB, the example
 # scene; 43-46 dB on the capture-like ones). The starts are where validation scenes met each target
 # (docs/COMPRESSION.md).
+# small also tries the scene merged first (lod.decimate) to 55% and 25% of its splats and keeps the smallest
+# file: at its target one of them was smaller than pruning alone on every validation scene, by 5% to 56%
+# (`python benchmarks/codec_design.py premerge`, docs/compression/design_premerge.md).
 PRESETS = {
-    "small": Preset(psnr=38.5, lpips=0.018, start=-3.5),
+    "small": Preset(psnr=38.5, lpips=0.018, start=-3.5, merge_fractions=(0.55, 0.25)),
     "balanced": Preset(psnr=45.5, lpips=0.0045, start=-2.0),
     "high": Preset(psnr=62.0, lpips=0.001, start=0.0),
 }
@@ -128,6 +132,11 @@ def compress(
         stage("searching the quality")
         start = chosen.start if target_psnr is None else _start_for(target)
         prune_offset, quality, images, cache = _search(analysis, fid, target, lpips_bound, start, stage)
+        for fraction in chosen.merge_fractions if target_psnr is None else ():
+            found = _merged_search(splats, fraction, settings, cameras, fid, target, lpips_bound, start, stage)
+            if found is not None and _size(found[4][found[2]]) < _size(cache[quality]):
+                analysis, prune_offset, quality, images, cache = found
+                extra["merged_to"] = fraction
         seconds["search"] = time.perf_counter() - t
     else:
         assert quality is not None
@@ -211,6 +220,31 @@ def _search(analysis: codec.Analysis, fid: Fidelity, target: float, lpips_bound:
     for p in fid.probes[before:]:
         p.prune_offset = offset
     return offset, quality, images, cache
+
+
+def _size(q: codec.Quantized) -> int:
+    """Bytes of ``q``'s streams (the container's few header bytes aside)."""
+    return sum(len(b) for _, b in codec.to_streams(q))
+
+
+def _merged_search(splats: Splats, fraction: float, settings: codec.Settings, cameras: Sequence[Camera],
+                   fid: Fidelity, target: float, lpips_bound: float | None, start: float,
+                   stage: Callable[[str], None]):
+    """:func:`_search` on ``splats`` merged to ``fraction`` of its splats, fidelity still against the original
+    (``fid``); (analysis, offset, quality, renders, cache), or None when the search found nothing that meets
+    the target."""
+    from ..lod.decimate import decimate
+
+    n = int(round(fraction * len(splats)))
+    if n < 1 or n >= len(splats):
+        return None
+    stage(f"merging to {fraction:.0%} of the splats")
+    analysis = codec.analyse(decimate(splats, n, cameras=cameras), settings, cameras)
+    before = len(fid.probes)
+    offset, quality, images, cache = _search(analysis, fid, target, lpips_bound, start, stage)
+    if not any(p.passed and not p.screening and p.quality == quality for p in fid.probes[before:]):
+        return None
+    return analysis, offset, quality, images, cache
 
 
 def _finetuned(q, quality, steps, analysis, splats, cameras, fid, target, lpips_bound, images, decode_at, cache,
