@@ -264,7 +264,8 @@ def search(args) -> None:
 def premerge(args) -> None:
     """Bytes at a preset's target (PSNR and LPIPS against the *original* on compare's default views, through the
     pipeline's own search) when the scene is first merged to a fraction of its splats by ``lod.decimate``:
-    whether fewer, merged splats code smaller than the codec's pruning alone at equal fidelity."""
+    whether fewer, merged splats code smaller than the codec's pruning alone at equal fidelity. A merged scene
+    that cannot reach the target (the search's fallback: its best plateau) is marked: only met rows count."""
     from validation_scenes import merged_tile, tile_like
 
     from splatfield.compress import pipeline
@@ -275,8 +276,9 @@ def premerge(args) -> None:
     scenes = {"merged_tile_s8": merged_tile(), "tile_like_s7": tile_like(20000, seed=7),
               **validation_set(small=args.small)}
     preset = pipeline.PRESETS[args.preset]
-    print("| scene | splats | preset | merged to | bytes | bytes / splat | ratio | pruning offset | s |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| scene | splats | preset | merged to | PSNR (dB) | target met | bytes | bytes / splat | ratio | "
+          "pruning offset | s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for name, scene in scenes.items():
         if args.scenes and name not in args.scenes:
             continue
@@ -289,10 +291,14 @@ def premerge(args) -> None:
             fid = Fidelity(cams, reference)
             offset, q, _, cache = pipeline._search(codec.analyse(merged), fid, preset.psnr, preset.lpips,
                                                    preset.start, lambda _: None)
+            final = [p for p in fid.probes if not p.screening and p.quality == q]
+            met = any(p.passed for p in final)
             size = sum(len(b) for _, b in codec.to_streams(cache[q]))
             first = first or size
-            print(f"| {name} | {len(scene)} | {args.preset} | {f:g} | {size} | {size / len(scene):.2f} | "
-                  f"{size / first:.3f} | {offset:+g} | {time.perf_counter() - t:.0f} |", flush=True)
+            print(f"| {name} | {len(scene)} | {args.preset} | {f:g} | "
+                  f"{final[-1].psnr if final else float('nan'):.2f} | {'yes' if met else '**no**'} | "
+                  f"{size} | {size / len(scene):.2f} | {size / first:.3f} | "
+                  f"{offset:+g} | {time.perf_counter() - t:.0f} |", flush=True)
 
 
 def prediction(args) -> None:

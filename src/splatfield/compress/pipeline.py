@@ -38,7 +38,7 @@ class Preset:
 # scene; 43-46 dB on the capture-like ones). The starts are where validation scenes met each target
 # (docs/COMPRESSION.md).
 # small also tries the scene merged first (lod.decimate) to 55% and 25% of its splats and keeps the smallest
-# file: at its target one of them was smaller than pruning alone on every validation scene, by 5% to 56%
+# file: at its target one of them was smaller than pruning alone on every validation scene, by 3% to 41%
 # (`python benchmarks/codec_design.py premerge`, docs/compression/design_premerge.md).
 PRESETS = {
     "small": Preset(psnr=38.5, lpips=0.018, start=-3.5, merge_fractions=(0.55, 0.25)),
