@@ -32,13 +32,18 @@ def splatfield_timed(args: list[str]) -> tuple[str, float]:
 def measure_scenes(files: dict[str, Path], saved: Path, resume: bool,
                    measure: Callable[[str, Path, dict | None], dict]) -> list[dict]:
     """``measure(name, path, previous)`` for every scene of ``files`` in order, ``previous`` being the scene's
-    result in ``saved`` when ``resume`` (else None); the results so far are written to ``saved`` (temp file,
-    then rename) after every scene, so that a run cut short goes on with ``resume``."""
+    result in ``saved`` when ``resume`` (else None); after every scene, the results so far and, when resuming,
+    the saved results of every scene not measured yet are written to ``saved`` (temp file, then rename), so that
+    a run cut short, or one over some of the scenes, loses nothing and goes on with ``resume``. Returns what
+    was written last."""
     done = {r["scene"]: r for r in json.loads(saved.read_text())} if resume and saved.exists() else {}
-    results = []
+    order = [*files, *(name for name in done if name not in files)]
+    measured: dict[str, dict] = {}
+    results: list[dict] = []
     for name, path in files.items():
         print(f"{name} ...", file=sys.stderr, flush=True)
-        results.append(measure(name, path, done.get(name)))
+        measured[name] = measure(name, path, done.get(name))
+        results = [measured.get(k) or done[k] for k in order if k in measured or k in done]
         saved.parent.mkdir(parents=True, exist_ok=True)
         tmp = saved.with_suffix(".tmp")
         tmp.write_text(json.dumps(results, indent=1))

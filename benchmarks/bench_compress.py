@@ -6,7 +6,7 @@ Every number comes from the command printed beside it, run as a subprocess (time
 command, Python start-up included). Usage:
 
     python benchmarks/bench_compress.py [--scenes biker tile_lod1 ...] [--no-finetune] [--quick] [--resume]
-                                        [--redo small|balanced|high ...]
+                                        [--redo small|balanced|high|balanced_ft500 ...]
 
 Results are saved after every scene (docs/compression/results.json); ``--resume`` keeps the scenes already
 there instead of measuring them again (a run cut short by something else goes on where it stopped; the
@@ -107,12 +107,15 @@ def bench_scene(name: str, src: Path, count: int, args) -> dict:
             rows.append(measure_ours(src, work, "latent", ["--codec", "latent"]))
             log()
         if args.finetune and name in args.finetune_scenes:
-            rows.append(measure_ours(src, work, "balanced_ft500", ["--preset", "balanced", "--finetune", "500"]))
+            rows.append(measure_ours(src, work, "balanced_ft500", REDO_ARGS["balanced_ft500"]))
             log()
     return {"scene": name, "file": src.name, "splats": count, "input_bytes": src.stat().st_size, "rows": rows}
 
 
 PRESET_LABELS = ("small", "balanced", "high")
+# the rows ``--redo`` can measure again, with their arguments
+REDO_ARGS = {**{p: ["--preset", p] for p in PRESET_LABELS},
+             "balanced_ft500": ["--preset", "balanced", "--finetune", "500"]}
 
 
 def remeasure(res: dict, src: Path, presets: list[str]) -> dict:
@@ -122,7 +125,7 @@ def remeasure(res: dict, src: Path, presets: list[str]) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         for i, r in enumerate(rows):
             if r["label"] in presets:
-                rows[i] = measure_ours(src, Path(tmp), r["label"], ["--preset", r["label"]])
+                rows[i] = measure_ours(src, Path(tmp), r["label"], REDO_ARGS[r["label"]])
                 print(f"  {res['scene']}: {r['label']} again: {rows[i]['bytes']:,} bytes, {rows[i]['psnr']:.2f} dB",
                       file=sys.stderr, flush=True)
     return {**res, "rows": rows, "measured_again": sorted({*presets, *res.get("measured_again", [])})}
@@ -223,7 +226,7 @@ def main() -> None:
     p.add_argument("--finetune-scenes", nargs="*", default=["biker", "fruit_drops"])
     p.add_argument("--resume", action="store_true", help="keep the scenes already in results.json")
     p.add_argument("--report-only", action="store_true", help="print the report of results.json, measure nothing")
-    p.add_argument("--redo", nargs="+", default=[], choices=PRESET_LABELS,
+    p.add_argument("--redo", nargs="+", default=[], choices=list(REDO_ARGS),
                    help="with --resume: measure these presets' rows of the saved scenes again, keep the others")
     args = p.parse_args()
     if not ST.exists():

@@ -9,6 +9,7 @@
     python benchmarks/codec_design.py search       # the presets' sizes with the old and the new target search
     python benchmarks/codec_design.py finetune     # fidelity before / after fine-tuning
     python benchmarks/codec_design.py premerge     # bytes at a preset's target after merging to a fraction first
+    python benchmarks/codec_design.py tuned        # bytes at a preset's target fine-tuned at lower qualities
 
 Printed as markdown; docs/COMPRESSION.md quotes these tables with the command beside each.
 """
@@ -354,15 +355,80 @@ def finetuning(args) -> None:
                   f"{lp[0]:.4f} | {lp[1]:.4f} | {size[0]} | {size[1]} | {dt:.0f} |", flush=True)
 
 
+def _extra_scenes(paths: list[str]) -> dict[str, sf.Splats]:
+    """Scene files given on the command line (e.g. scenes fitted from photos, kept apart from the evaluation
+    scenes), each as a level-of-detail tile: merged to 30% of its splats, bands 1-3 zeroed."""
+    from validation_scenes import as_tile
+
+    return {f"{Path(p).stem}_tile": as_tile(sf.load(p)) for p in paths}
+
+
+def tuned_preset(args) -> None:
+    """Bytes at a preset's target with fine-tuning: the preset's search as the pipeline runs it (merged
+    candidates included), then ``--steps`` of fine-tuning at each quality ``--headroom`` below the searched one;
+    fidelity against the original on compare's default views. Which headroom still meets the target, and what
+    it saves, is what a fine-tuned preset would gain."""
+    from validation_scenes import merged_tile, tile_like
+
+    from splatfield.compress import finetune, pipeline
+    from splatfield.compress.result import fidelity_cameras
+    from splatfield.compress.search import Fidelity, mean_lpips, mean_psnr, render_all
+    from splatfield.lod import decimate
+
+    scenes = {"merged_tile_s8": merged_tile(), "tile_like_s7": tile_like(20000, seed=7),
+              **_extra_scenes(args.extra), **validation_set(small=True)}
+    preset = pipeline.PRESETS[args.preset]
+    print("| scene | splats | merged to | headroom | PSNR (dB) | LPIPS | target met | bytes | ratio | s |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for name, scene in scenes.items():
+        if args.scenes and name not in args.scenes:
+            continue
+        t = time.perf_counter()
+        cams = fidelity_cameras(scene)
+        fid = Fidelity(cams, render_all(scene, cams))
+        best = None
+        for f in (1.0, *preset.merge_fractions):
+            merged = scene if f == 1.0 else decimate(scene, int(round(f * len(scene))))
+            a = codec.analyse(merged)
+            before = len(fid.probes)
+            offset, q, _, cache = pipeline._search(a, fid, preset.psnr, preset.lpips, preset.start, lambda _: None)
+            if not any(p.passed and not p.screening and p.quality == q for p in fid.probes[before:]):
+                continue
+            size = sum(len(b) for _, b in codec.to_streams(cache[q]))
+            if best is None or size < best[0]:
+                best = (size, f, a, offset, q, cache[q])
+        if best is None:
+            print(f"| {name} | {len(scene)} | - | - | - | - | **no** | - | - | - |", flush=True)
+            continue
+        size0, f, a, offset, q, qs = best
+        imgs = render_all(codec.dequantize(qs), cams)
+        print(f"| {name} | {len(scene)} | {f:g} | untuned | {mean_psnr(imgs, fid.reference):.2f} | "
+              f"{mean_lpips(imgs, fid.reference):.4f} | yes | {size0} | 1.000 | {time.perf_counter() - t:.0f} |",
+              flush=True)
+        targets = render_all(scene, finetune.training_cameras(scene, ()))
+        for h in args.headroom:
+            t = time.perf_counter()
+            tuned = finetune.finetune(codec.quantize(a, q - h, offset), args.steps, scene, (), targets)
+            imgs = render_all(codec.dequantize(tuned), cams)
+            psnr, lp = mean_psnr(imgs, fid.reference), mean_lpips(imgs, fid.reference)
+            met = psnr >= preset.psnr and lp <= preset.lpips
+            size = sum(len(b) for _, b in codec.to_streams(tuned))
+            print(f"| {name} | {len(scene)} | {f:g} | {h:g} | {psnr:.2f} | {lp:.4f} | {'yes' if met else 'no'} | "
+                  f"{size} | {size / size0:.3f} | {time.perf_counter() - t:.0f} |", flush=True)
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("experiment", choices=["allocation", "sweep", "rd", "coders", "predict", "prune", "search",
-                                           "finetune", "premerge"])
+                                           "finetune", "premerge", "tuned"])
     p.add_argument("--preset", default="small", help="premerge: the preset whose target is met")
     p.add_argument("--fractions", type=float, nargs="+", default=[1.0, 0.55, 0.35, 0.25],
                    help="premerge: fractions of the splats to merge to first (1 = no merging; first = reference)")
     p.add_argument("--scenes", nargs="*", default=[], help="premerge: only these scenes")
     p.add_argument("--steps", type=int, default=300)
+    p.add_argument("--headroom", type=float, nargs="+", default=[0.0, 0.25, 0.5, 0.75],
+                   help="tuned: qualities below the searched one to fine-tune at")
+    p.add_argument("--extra", nargs="*", default=[], help="tuned: scene files to add, as tiles (as_tile)")
     p.add_argument("--set", nargs="*", default=[], help="codec constants, e.g. STEP_POSITION=0.0156")
     p.add_argument("--settings", nargs="*", default=[], help="Settings fields, e.g. levels=1")
     p.add_argument("--q", type=float, nargs="+", default=[0.0])
@@ -373,7 +439,8 @@ def main() -> None:
     args = p.parse_args()
     experiments = {"allocation": allocation, "sweep": sweep, "rd": rd, "coders": coders, "predict": prediction,
                    "prune": pruning, "search": search,
-                   "finetune": finetuning, "premerge": premerge}
+                   "finetune": finetuning, "premerge": premerge,
+                   "tuned": tuned_preset}
     experiments[args.experiment](args)
 
 

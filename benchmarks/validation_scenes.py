@@ -206,9 +206,15 @@ def tile_like(n: int = 12000, seed: int = 0, keep: float = 0.3) -> Splats:
 def merged_tile(n: int = 18000, seed: int = 8, keep: float = 0.3) -> Splats:
     """A level-of-detail tile made as LoD pipelines make them: a capture-like SH-3 scene of n / keep splats
     decimated to n by splatfield's own merging (``lod.decimate``), bands 1-3 then zeroed."""
+    return as_tile(capture_like(int(round(n / keep)), 3, seed=seed), keep)
+
+
+def as_tile(s: Splats, keep: float = 0.3) -> Splats:
+    """Any scene (e.g. one fitted from photos) made a level-of-detail tile as ``merged_tile`` makes one: merged
+    to ``keep`` of its splats by ``lod.decimate``, bands 1-3 zeroed."""
     from splatfield.lod import decimate
 
-    s = decimate(capture_like(int(round(n / keep)), 3, seed=seed), n)
+    s = decimate(s, max(int(round(keep * len(s))), 1))
     sh = s.sh.clone()
     sh[:, 1:] = 0
     return Splats(means=s.means, quats=s.quats, log_scales=s.log_scales, opacity_logits=s.opacity_logits, sh=sh)

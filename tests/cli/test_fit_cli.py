@@ -20,7 +20,8 @@ def fitted(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("fitcli")
     _, root = small_dataset(tmp / "data", layout="transforms", views=8)
     out = tmp / "scene.ply"
-    code = main(["fit", str(root), str(out), "--iterations", "40", "--max-splats", "300", "--test-every", "4"])
+    code = main(["fit", str(root), str(out), "--iterations", "40", "--max-splats", "300", "--test-every", "4",
+                 "--exposure"])
     return code, root, out
 
 
@@ -35,6 +36,7 @@ def test_fit_writes_the_scene_and_its_work_folder(fitted, capsys):
     assert split["test"] == ["view_000.png", "view_004.png"] and len(split["train"]) == 6
     assert len(sf.load_cameras(work / "cameras.json")) == 8
     assert len(sf.load(out)) == json.loads((work / "eval.json").read_text())["n_splats"]
+    assert json.loads((work / "config.json").read_text())["exposure"] is True
 
 
 def test_eval_json_matches_the_fit_report(fitted, capsys):

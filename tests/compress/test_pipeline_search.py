@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
+import pytest
 import torch
 from _scenes import TINY_SETTINGS, surface_scene
 
 import splatfield as sf
 from splatfield import Splats
-from splatfield.compress import codec, pipeline
-from splatfield.compress.search import Fidelity, mean_psnr, render_all, search_quality
+from splatfield.compress import codec, finetune, pipeline
+from splatfield.compress.search import Fidelity, Probe, mean_psnr, render_all, search_quality
 
 
 def _with_faint_dust(s: Splats, n: int) -> Splats:
@@ -60,10 +62,10 @@ def test_small_keeps_a_merged_scene_where_that_is_the_smaller_file(monkeypatch):
     measured against the original; here a merged one is smaller at the target than pruning alone."""
     scene = surface_scene(600)
     settings = codec.Settings(**TINY_SETTINGS)
-    merged = pipeline.compress(scene, "small", settings=settings)
+    merged = pipeline.compress(scene, "small", settings=settings, finetune=0)
     fractions = pipeline.PRESETS["small"].merge_fractions
     monkeypatch.setitem(pipeline.PRESETS, "small", dataclasses.replace(pipeline.PRESETS["small"], merge_fractions=()))
-    alone = pipeline.compress(scene, "small", settings=settings)
+    alone = pipeline.compress(scene, "small", settings=settings, finetune=0)
     target = pipeline.PRESETS["small"]
     assert merged.psnr >= target.psnr and merged.lpips <= target.lpips  # against the original
     fraction = merged.record["merged_to"]
@@ -71,3 +73,33 @@ def test_small_keeps_a_merged_scene_where_that_is_the_smaller_file(monkeypatch):
     assert len(merged.decoded) <= round(fraction * len(scene))
     assert "merged_to" not in alone.record
     assert len(merged.data) < len(alone.data)
+
+
+def test_headroom_is_the_margin_over_the_slope_of_the_search():
+    probes = [Probe(q, 30.0 + 6.0 * q, 0.01 * 2.0 ** -q, True) for q in (-1.0, -0.5, 0.0, 0.5)]
+    # 3 dB over the target at 6 dB per unit; no LPIPS bound
+    assert pipeline._headroom(probes, 0.0, 33.0, None, 30.0, None) == pytest.approx(0.5)
+    # LPIPS doubles per unit lower: from 0.01 to a bound of 0.012 is log2(1.2) units, tighter than PSNR's 0.5
+    assert pipeline._headroom(probes, 0.0, 33.0, 0.01, 30.0, 0.012) == pytest.approx(math.log2(1.2))
+    # too few probes: the default slope; never below 0 nor above MAX_HEADROOM
+    assert pipeline._headroom([], 0.0, 33.0, None, 30.0, None) == pytest.approx(3.0 / pipeline.DEFAULT_PSNR_SLOPE)
+    assert pipeline._headroom(probes, 0.0, 29.0, None, 30.0, None) == 0.0
+    assert pipeline._headroom(probes, 0.0, 90.0, None, 30.0, None) == pipeline.MAX_HEADROOM
+
+
+def test_fine_tuning_buys_a_lower_quality_at_the_same_target(monkeypatch, tmp_path):
+    """With fine-tuning, the file is fine-tuned at a quality below the searched one and still meets the target:
+    smaller than the file without fine-tuning."""
+    monkeypatch.setattr(finetune, "WIDTH", 128)
+    monkeypatch.setattr(finetune, "HEIGHT", 96)
+    monkeypatch.setattr(finetune, "VIEWS", 12)
+    scene = surface_scene(800, 0, seed=3)
+    settings = codec.Settings(**TINY_SETTINGS)
+    plain = pipeline.compress(scene, target_psnr=36.0, settings=settings)
+    tuned = pipeline.compress(scene, target_psnr=36.0, settings=settings, finetune=100)
+    assert tuned.psnr >= 36.0
+    assert tuned.quality < plain.quality
+    assert len(tuned.data) < len(plain.data)
+    assert any(p.finetuned and p.passed and p.quality == tuned.quality for p in tuned.probes)
+    pipeline.write(tuned, str(tmp_path / "tuned.sfz"))
+    assert sf.load(tmp_path / "tuned.sfz") == tuned.decoded

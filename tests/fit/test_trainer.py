@@ -68,9 +68,9 @@ def dataset_root(tmp_path_factory):
     return root
 
 
-@pytest.mark.parametrize("strategy", ["default", "mcmc"])
-def test_resume_after_sigkill_equals_an_uninterrupted_fit(tmp_path, dataset_root, strategy):
-    settings = {**CONFIG, "strategy": strategy}
+@pytest.mark.parametrize(("strategy", "exposure"), [("default", False), ("mcmc", False), ("default", True)])
+def test_resume_after_sigkill_equals_an_uninterrupted_fit(tmp_path, dataset_root, strategy, exposure):
+    settings = {**CONFIG, "strategy": strategy, "exposure": exposure}
     config = FitConfig(**settings)
     ds = load_dataset(dataset_root)
     whole = fit(ds, config, tmp_path / "whole", progress=False)

@@ -38,9 +38,9 @@ def compress(
         "--target-psnr", help="Smallest file whose decoded scene reaches this PSNR (dB) instead of a preset.")] = None,
     max_lpips: Annotated[float | None, typer.Option(
         "--max-lpips", help="With --target-psnr: also keep the mean LPIPS at or below this.")] = None,
-    finetune: Annotated[int, typer.Option(
-        help="Self-distillation steps after quantisation (through the renderer, against the input's renders).",
-        min=0)] = 0,
+    finetune: Annotated[int | None, typer.Option(
+        help="Self-distillation steps after quantisation (through the renderer, against the input's renders); "
+        "default 200 with --preset small, else 0.", min=0)] = None,
     cameras: CamerasOption = None,
     codec: Annotated[CodecName, typer.Option(
         help="quantized (the default) or latent (SF-VAE latents; see docs/COMPRESSION.md).")] = CodecName.quantized,

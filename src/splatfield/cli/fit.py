@@ -68,6 +68,9 @@ def fit(
     test_views: TestViewsOption = None,
     background: BackgroundOption = "black",
     sh_degree: Annotated[int, typer.Option("--sh-degree", help="Highest SH degree (0-3).")] = 3,
+    exposure: Annotated[bool | None, typer.Option(
+        "--exposure/--no-exposure", help="Learn a gain and offset per photo and channel (photos whose exposure "
+        "or white balance differ); the scene is written without them. Default: FitConfig's.")] = None,
     device: Annotated[DeviceName, typer.Option(
         "--device", help="auto (CUDA with gsplat when present), cpu (every core) or cuda.")] = DeviceName.auto,
     seed: Annotated[int, typer.Option("--seed", help="Seed of every random draw.")] = 0,
@@ -89,7 +92,7 @@ def fit(
     config = FitConfig(iterations=iterations, downscale=downscale, max_side=max_side, strategy=strategy.value,
                        max_splats=max_splats, test_every=test_every, test_views=_views(test_views),
                        background=background, sh_degree=sh_degree, device=device.value, seed=seed,
-                       checkpoint_every=checkpoint_every)
+                       checkpoint_every=checkpoint_every, **({} if exposure is None else {"exposure": exposure}))
     dataset = load_dataset(data)
     folder = work_dir if work_dir is not None else out.with_name(out.name.split(".")[0] + "_fit")
     splats = fit_scene(dataset, config, folder, progress=console.is_terminal, resume=resume)

@@ -8,11 +8,13 @@ splat sizes set the position grid, its significance the per-splat precision.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 from torch import Tensor
 
 from ..camera import Camera
@@ -30,6 +32,7 @@ class Preset:
     lpips: float
     start: float  # first quality the search tries (where validation scenes met the target)
     merge_fractions: tuple[float, ...] = ()  # also searched: the scene merged to these fractions of its splats
+    finetune: int = 0  # fine-tuning steps when the caller gives none
 
 
 # small and balanced sit half a dB (and a tenth in LPIPS) inside the issue's bars (38 dB / 0.02, 45 dB / 0.005),
@@ -40,8 +43,12 @@ class Preset:
 # small also tries the scene merged first (lod.decimate) to 55% and 25% of its splats and keeps the smallest
 # file: at its target one of them was smaller than pruning alone on every validation scene, by 3% to 41%
 # (`python benchmarks/codec_design.py premerge`, docs/compression/design_premerge.md).
+# small also fine-tunes the file it found and then tries lower qualities (_finetuned): where PSNR binds, fine-tuning
+# bought 1.8 dB at small's rate, a file 10% smaller (`python benchmarks/codec_design.py tuned`,
+# docs/compression/design_tuned.md); the default preset does not (its speed bar is without fine-tuning).
+SMALL_FINETUNE = 200
 PRESETS = {
-    "small": Preset(psnr=38.5, lpips=0.018, start=-3.5, merge_fractions=(0.55, 0.25)),
+    "small": Preset(psnr=38.5, lpips=0.018, start=-3.5, merge_fractions=(0.55, 0.25), finetune=SMALL_FINETUNE),
     "balanced": Preset(psnr=45.5, lpips=0.0045, start=-2.0),
     "high": Preset(psnr=62.0, lpips=0.001, start=0.0),
 }
@@ -49,7 +56,11 @@ DEFAULT_PRESET = "balanced"
 PRUNE_OFFSET_STEP = 0.75  # the pruning offsets the search tries (codec.quantize), in 0.5 log2 units
 MAX_PRUNE_STEPS = 5  # the best offset reached +-2.25 (3 steps) on two validation scenes: room beyond it
 SCREEN_TOLERANCE = 0.2  # each pruning offset's quality is bracketed to this while screening
-FINETUNE_HEADROOM = 0.15  # fine-tuning first tries this much lower quality than the search found
+# fine-tuning: how much lower a quality it tries (_headroom)
+DEFAULT_PSNR_SLOPE = 6.0  # dB per quality unit: each unit halves every step
+MIN_HEADROOM = 0.05  # below this, a lower quality is not worth another fine-tuning
+MAX_HEADROOM = 1.0
+MAX_FINETUNES = 4  # fine-tunings per compression: the searched quality, then up to three lower ones
 
 
 def _encode(q: codec.Quantized, analysis: codec.Analysis, extra: dict[str, Any]) -> tuple[bytes, dict[str, int]]:
@@ -65,7 +76,7 @@ def compress(
     target_psnr: float | None = None,
     max_lpips: float | None = None,
     quality: float | None = None,
-    finetune: int = 0,
+    finetune: int | None = None,
     cameras: Sequence[Camera] = (),
     settings: codec.Settings = codec.Settings(),
     codec_name: str = "quantized",
@@ -78,11 +89,11 @@ def compress(
     given), or ``preset``'s target. Fidelity is always measured against ``splats`` on compare's default views.
 
     With ``finetune`` steps and a target, the search runs without fine-tuning (fast), then the scene is
-    fine-tuned at a quality FINETUNE_HEADROOM lower and kept if it still meets the target; otherwise it is
-    fine-tuned at the searched quality, and kept only if that measures better than not fine-tuning.
+    fine-tuned at the searched quality and at lower ones while they still meet the target (:func:`_finetuned`).
 
     Args:
-        finetune: self-distillation steps (:mod:`~splatfield.compress.finetune`).
+        finetune: self-distillation steps (:mod:`~splatfield.compress.finetune`); None: the preset's (0 but for
+            small) when the preset is the target, else 0.
         cameras: extra views for significance and fine-tuning (e.g. the capture's), beside the orbit views.
         codec_name: "quantized", or "latent" (:mod:`~splatfield.compress.latent`; fixed quality, no search).
         measure: compute the fidelity of a fixed-quality encoding (a target search measures anyway).
@@ -90,7 +101,7 @@ def compress(
     """
     if codec_name not in ("quantized", "latent"):
         raise ValueError(f"unknown codec {codec_name!r}; use quantized or latent")
-    if finetune < 0:
+    if finetune is not None and finetune < 0:
         raise ValueError(f"--finetune must be >= 0 steps, got {finetune}")
     if codec_name == "latent":
         from .latent import compress_latent
@@ -109,11 +120,14 @@ def compress(
     seconds["analyse"] = time.perf_counter() - t
 
     chosen = PRESETS[preset or DEFAULT_PRESET]
+    if finetune is None:
+        finetune = chosen.finetune if target_psnr is None and quality is None else 0
     target = None if quality is not None else (target_psnr if target_psnr is not None else chosen.psnr)
     lpips_bound = max_lpips if target_psnr is not None else (None if quality is not None else chosen.lpips)
     extra: dict[str, Any] = {"preset": preset if target_psnr is None and quality is None else None,
                              "target_psnr": target, "max_lpips": lpips_bound}
     fid = Fidelity([], [])
+    searched: list[Probe] = []  # the probes of the search whose result is kept
     images = None
     cache: dict[float, codec.Quantized] = {}
     prune_offset = 0.0
@@ -132,19 +146,22 @@ def compress(
         stage("searching the quality")
         start = chosen.start if target_psnr is None else _start_for(target)
         prune_offset, quality, images, cache = _search(analysis, fid, target, lpips_bound, start, stage)
+        searched = fid.probes[:]
         for fraction in chosen.merge_fractions if target_psnr is None else ():
+            before = len(fid.probes)
             found = _merged_search(splats, fraction, settings, cameras, fid, target, lpips_bound, start, stage)
             if found is not None and _size(found[4][found[2]]) < _size(cache[quality]):
                 analysis, prune_offset, quality, images, cache = found
                 extra["merged_to"] = fraction
+                searched = fid.probes[before:]
         seconds["search"] = time.perf_counter() - t
     else:
         assert quality is not None
         decode_at(quality)
     q = cache[quality]
     if finetune:
-        q, quality, images = _finetuned(q, quality, finetune, analysis, splats, cameras, fid, target, lpips_bound,
-                                        images, decode_at, cache, stage, seconds)
+        q, quality, images = _finetuned(q, quality, finetune, analysis, splats, cameras, fid, searched, target,
+                                        lpips_bound, images, decode_at, cache, stage, seconds)
     decoded = codec.dequantize(q)
     t = time.perf_counter()
     stage("entropy coding")
@@ -247,9 +264,17 @@ def _merged_search(splats: Splats, fraction: float, settings: codec.Settings, ca
     return analysis, offset, quality, images, cache
 
 
-def _finetuned(q, quality, steps, analysis, splats, cameras, fid, target, lpips_bound, images, decode_at, cache,
-               stage, seconds):
-    """The fine-tuning strategy of :func:`compress`; returns (quantized, quality, its renders or None)."""
+def _finetuned(q, quality, steps, analysis, splats, cameras, fid, searched, target, lpips_bound, images, decode_at,
+               cache, stage, seconds):
+    """The fine-tuning strategy of :func:`compress`; returns (quantized, quality, its renders or None).
+
+    The searched quality is fine-tuned first. What it gains over the target, divided by how fast fidelity falls
+    with the quality (:func:`_headroom`), is how much lower a fine-tuned scene could go; that quality is
+    fine-tuned next. While it meets the target, the headroom is estimated again from the fine-tuned
+    measurements and the next lower quality tried; once one misses, the qualities between the lowest that met
+    it and the highest that missed are bisected; at most MAX_FINETUNES fine-tunings in all. The lowest quality
+    that meets the target is kept; without one, the scene fine-tuned at the searched quality is kept if it
+    measures better than not fine-tuning."""
     from .finetune import finetune, training_cameras
 
     t = time.perf_counter()
@@ -268,23 +293,58 @@ def _finetuned(q, quality, steps, analysis, splats, cameras, fid, target, lpips_
         lp = mean_lpips(imgs, fid.reference) if lpips_bound is not None else None
         ok = psnr >= target and (lp is None or lp <= lpips_bound)
         fid.probes.append(Probe(qual, psnr, lp, ok, finetuned=True))
-        return imgs, psnr, ok
+        return imgs, psnr, lp, ok
 
     try:
         if target is None:
             return tuned_at(quality), quality, None
-        lower = quality - FINETUNE_HEADROOM
-        tuned = tuned_at(lower)
-        imgs, _, ok = measured(tuned, lower)
-        if ok:
-            return tuned, lower, imgs
         tuned = tuned_at(quality)
-        imgs, psnr, ok = measured(tuned, quality)
-        if ok and psnr >= mean_psnr(images, fid.reference):
-            return tuned, quality, imgs
-        return q, quality, images  # fine-tuning did not help here: keep the searched result
+        imgs, psnr, lp, ok = measured(tuned, quality)
+        kept = (tuned, quality, imgs) if ok and psnr >= mean_psnr(images, fid.reference) else (q, quality, images)
+        if not ok:
+            return kept
+        searched = [p for p in searched if not p.screening]
+        passed, missed = quality, None
+        headroom = _headroom(searched, quality, psnr, lp, target, lpips_bound)
+        for _ in range(MAX_FINETUNES - 1):
+            lower = passed - headroom if missed is None else (passed + missed) / 2
+            if passed - lower < MIN_HEADROOM:
+                break
+            tuned = tuned_at(lower)
+            imgs, psnr, lp, ok = measured(tuned, lower)
+            if not ok:
+                missed = lower
+                continue
+            passed, kept = lower, (tuned, lower, imgs)
+            if missed is None:
+                tuned_probes = [p for p in fid.probes if p.finetuned]
+                headroom = _headroom(tuned_probes, lower, psnr, lp, target, lpips_bound)
+        return kept
     finally:
         seconds["finetune"] = time.perf_counter() - t
+
+
+def _headroom(probes: Sequence[Probe], quality: float, psnr: float, lpips: float | None, target: float,
+              lpips_bound: float | None) -> float:
+    """How much lower than ``quality`` a scene measured at (``psnr``, ``lpips``) there could still meet the
+    target: its margins over the bounds divided by the slopes of PSNR and of log LPIPS over the quality,
+    fitted to the search's ``probes`` within one quality unit of ``quality`` (DEFAULT_PSNR_SLOPE where they
+    are too few or flat), at most MAX_HEADROOM."""
+    near = [p for p in probes if abs(p.quality - quality) <= 1.0]
+
+    def slope(points: list[tuple[float, float]]) -> float | None:
+        if len({x for x, _ in points}) < 2:
+            return None
+        x, y = np.array(points).T
+        return float(np.polyfit(x, y, 1)[0])
+
+    psnr_slope = slope([(p.quality, p.psnr) for p in near])
+    room = (psnr - target) / (psnr_slope if psnr_slope is not None and psnr_slope > 1.0 else DEFAULT_PSNR_SLOPE)
+    if lpips_bound is not None and lpips is not None and lpips > 0:
+        log_slope = slope([(p.quality, math.log(p.lpips)) for p in near if p.lpips is not None and p.lpips > 0])
+        if log_slope is not None and log_slope < 0:
+            room = min(room, math.log(lpips_bound / lpips) / -log_slope)
+    return float(np.clip(room, 0.0, MAX_HEADROOM))
 
 
 def _start_for(target_psnr: float) -> float:

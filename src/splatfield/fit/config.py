@@ -36,7 +36,9 @@ class FitConfig:
     Optimiser (reference values): Adam, learning rates ``lr_means`` (times the scene scale, decayed
     exponentially to ``lr_means_final`` of it at the last step), ``lr_quats``, ``lr_scales``,
     ``lr_opacities``, ``lr_sh_dc`` and ``lr_sh_rest``; loss (1 - ``ssim_weight``) L1 + ``ssim_weight``
-    (1 - SSIM); the SH degree rises by one every ``sh_interval`` steps up to ``sh_degree``.
+    (1 - SSIM); the SH degree rises by one every ``sh_interval`` steps up to ``sh_degree``. ``exposure``:
+    learn a gain and offset per training photo and channel (:mod:`splatfield.fit.exposure`), at
+    learning rate ``lr_exposure``.
 
     Densification: ``strategy`` "default" (clone / split / prune / reset, at most ``max_splats``), "mcmc"
     (budget ``max_splats``, grown by ``mcmc_growth`` per refinement) or "auto" (default; see
@@ -75,6 +77,8 @@ class FitConfig:
     lr_sh_dc: float = 2.5e-3
     lr_sh_rest: float = 2.5e-3 / 20
     ssim_weight: float = 0.2
+    exposure: bool = False
+    lr_exposure: float = 2.5e-3
     sh_degree: int = 3
     sh_interval: int = 1000
 
@@ -121,7 +125,8 @@ class FitConfig:
         need(0 <= self.coarse_until <= 1, f"coarse_until must be in [0, 1], got {self.coarse_until}")
         need(self.checkpoint_every >= 1 and self.log_every >= 1, "checkpoint_every and log_every must be >= 1")
         need(self.test_every >= 0, f"test_every must be >= 0, got {self.test_every}")
-        lrs = (self.lr_means, self.lr_quats, self.lr_scales, self.lr_opacities, self.lr_sh_dc, self.lr_sh_rest)
+        lrs = (self.lr_means, self.lr_quats, self.lr_scales, self.lr_opacities, self.lr_sh_dc, self.lr_sh_rest,
+               self.lr_exposure)
         need(all(v >= 0 and math.isfinite(v) for v in lrs), "learning rates must be finite and >= 0")
         need(0 < self.lr_means_final <= 1, f"lr_means_final must be in (0, 1], got {self.lr_means_final}")
         self.background_colour()  # validates

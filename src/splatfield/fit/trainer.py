@@ -41,6 +41,7 @@ from ..splats import Splats
 from .checkpoint import load_checkpoint, save_checkpoint
 from .config import RUNTIME_FIELDS, FitConfig
 from .dataset import Dataset, split_views
+from .exposure import ExposureCompensation
 from .images import ViewImages, uniform_background
 from .init import WorldFrame, initial_splats, photo_colours, points_box, silhouette_masks, visual_hull_points
 from .params import GaussianParameters
@@ -132,7 +133,8 @@ def _lrs(config: FitConfig) -> dict[str, float]:
 
 
 def _check_resumable(saved: dict, config: FitConfig, dataset: Dataset, s: _Setup, out_dir: Path) -> None:
-    mine, theirs = config.to_dict(), saved["config"]
+    # a field the checkpoint's config lacks did not exist when it was written: that fit ran at its default
+    mine, theirs = config.to_dict(), {**FitConfig().to_dict(), **saved["config"]}
     diff = sorted(k for k in mine if k not in RUNTIME_FIELDS and mine[k] != theirs.get(k))
     if diff:
         raise ConfigMismatchError(f"cannot resume {out_dir}: the config differs in {', '.join(diff)} "
@@ -213,6 +215,9 @@ def fit(dataset: Dataset, config: FitConfig | None = None, out_dir: str | Path |
         generator.set_state(tensors["rng"])
         order = tensors["view_order"].clone()
         elapsed_before = float(meta["elapsed_s"])
+    exposure = ExposureCompensation(len(s.train), s.device, config.lr_exposure) if config.exposure else None
+    if exposure is not None and saved is not None:
+        exposure.load_state_tensors({k[len("exposure."):]: v for k, v in tensors.items() if k.startswith("exposure.")})
 
     log = None
     if out is not None:
@@ -225,6 +230,8 @@ def fit(dataset: Dataset, config: FitConfig | None = None, out_dir: str | Path |
             return
         tensors = params.state_tensors()
         tensors.update({f"strategy.{k}": v for k, v in strategy.state_tensors().items()})
+        if exposure is not None:
+            tensors.update({f"exposure.{k}": v for k, v in exposure.state_tensors().items()})
         tensors["rng"] = generator.get_state()
         tensors["view_order"] = order.clone()
         meta = {"step": step, "elapsed_s": time.perf_counter() - t0, "config": config.to_dict(),
@@ -240,7 +247,8 @@ def fit(dataset: Dataset, config: FitConfig | None = None, out_dir: str | Path |
         while step < end:
             if step % len(s.train) == 0:
                 order = torch.randperm(len(s.train), generator=generator)
-            stats, counts = _train_step(params, strategy, s, step, int(order[step % len(s.train)]), generator)
+            stats, counts = _train_step(params, strategy, exposure, s, step, int(order[step % len(s.train)]),
+                                        generator)
             for k, v in counts.items():
                 since_log[k] = since_log.get(k, 0) + v
             step += 1
@@ -286,8 +294,8 @@ def _test_psnr(params: GaussianParameters, s: _Setup) -> float:
     return round(float(np.mean([-10 * math.log10(max(m, 1e-20)) for m in mse])), 4)
 
 
-def _train_step(params: GaussianParameters, strategy: Strategy, s: _Setup, step: int, view: int,
-                generator: torch.Generator) -> tuple[StepStats, dict[str, int]]:
+def _train_step(params: GaussianParameters, strategy: Strategy, exposure: ExposureCompensation | None, s: _Setup,
+                step: int, view: int, generator: torch.Generator) -> tuple[StepStats, dict[str, int]]:
     config = s.config
     t_start = time.perf_counter()
     lr = config.lr_means_at(step, SCENE_SCALE)
@@ -301,7 +309,7 @@ def _train_step(params: GaussianParameters, strategy: Strategy, s: _Setup, step:
     rendered = render(params.splats(degree), cam, background=bg.to(s.device))
     if strategy.needs_means2d_grad:
         rendered.means2d.retain_grad()
-    rgb = rendered.rgb
+    rgb = rendered.rgb if exposure is None else exposure.apply(rendered.rgb, view)
     l1 = (rgb - target).abs().mean()
     loss = (1 - config.ssim_weight) * l1
     if config.ssim_weight > 0:
@@ -316,6 +324,9 @@ def _train_step(params: GaussianParameters, strategy: Strategy, s: _Setup, step:
     loss.backward()
     t_backward = time.perf_counter()
     params.step()
+    if exposure is not None:
+        exposure.step()
+        exposure.zero_grad()
     info = StepInfo(rendered.means2d.grad if strategy.needs_means2d_grad else None, rendered.radii,
                     cam.width, cam.height, lr)
     counts = strategy.after_step(params, step, info, generator)
