@@ -37,7 +37,7 @@ def measure_scenes(files: dict[str, Path], saved: Path, resume: bool,
     a run cut short, or one over some of the scenes, loses nothing and goes on with ``resume``. Returns what
     was written last."""
     done = {r["scene"]: r for r in json.loads(saved.read_text())} if resume and saved.exists() else {}
-    order = [*files, *(name for name in done if name not in files)]
+    order = [*done, *(name for name in files if name not in done)]  # the saved order, new scenes last
     measured: dict[str, dict] = {}
     results: list[dict] = []
     for name, path in files.items():
