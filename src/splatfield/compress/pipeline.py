@@ -44,8 +44,9 @@ class Preset:
 # file: at its target one of them was smaller than pruning alone on every validation scene, by 3% to 41%
 # (`python benchmarks/codec_design.py premerge`, docs/compression/design_premerge.md).
 # small also fine-tunes the file it found and then tries lower qualities (_finetuned): where PSNR binds, fine-tuning
-# bought 1.8 dB at small's rate, a file 10% smaller (`python benchmarks/codec_design.py tuned`,
-# docs/compression/design_tuned.md); the default preset does not (its speed bar is without fine-tuning).
+# bought 1.8 dB at small's rate, and going lower while the target held made the file 19% smaller on temple_tile
+# (`python benchmarks/codec_design.py tuned`, docs/compression/design_tuned.md and COMPRESSION.md); the default
+# preset does not (its speed bar is without fine-tuning).
 SMALL_FINETUNE = 200
 PRESETS = {
     "small": Preset(psnr=38.5, lpips=0.018, start=-3.5, merge_fractions=(0.55, 0.25), finetune=SMALL_FINETUNE),
