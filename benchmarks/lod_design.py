@@ -18,6 +18,7 @@ Results are kept in docs/lod/design.json after each variant (``--resume`` keeps 
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 import subprocess
@@ -72,9 +73,18 @@ def variants() -> dict[str, Callable]:
         keep = _deleted(sig, len(s) - n, share)
         return _merged(s[torch.from_numpy(keep)], sig[keep], n, "pairwise", lambda *_: None)
 
+    def selected_on_every_view(s, n, sig):
+        module = importlib.import_module("splatfield.lod.decimate")  # the package attribute is the function
+        stride, module.SELECTION_STRIDE = module.SELECTION_STRIDE, 1
+        try:
+            return decimate(s, n)
+        finally:
+            module.SELECTION_STRIDE = stride
+
     del significance  # the variants get the default significance from run()
     return {
         "default (decimate)": lambda s, n, sig: decimate(s, n),
+        "default, candidates compared on all 24 views": selected_on_every_view,
         "merging only (deletion share 0)": lambda s, n, sig: one_share(s, n, sig, 0.0),
         "deletion share 0.5 only": lambda s, n, sig: one_share(s, n, sig, 0.5),
         "deletion only (share 1: pruning by significance)": lambda s, n, sig: one_share(s, n, sig, 1.0),
