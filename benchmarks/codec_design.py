@@ -10,6 +10,7 @@
     python benchmarks/codec_design.py finetune     # fidelity before / after fine-tuning
     python benchmarks/codec_design.py premerge     # bytes at a preset's target after merging to a fraction first
     python benchmarks/codec_design.py tuned        # bytes at a preset's target fine-tuned at lower qualities
+    python benchmarks/codec_design.py pipeline     # the pipeline's file at a preset, fine-tuning off and default
 
 Printed as markdown; docs/COMPRESSION.md quotes these tables with the command beside each.
 """
@@ -363,6 +364,24 @@ def _extra_scenes(paths: list[str]) -> dict[str, sf.Splats]:
     return {f"{Path(p).stem}_tile": as_tile(sf.load(p)) for p in paths}
 
 
+def pipeline_preset(args) -> None:
+    """The pipeline's own file at a preset, without fine-tuning and with the preset's default (``--extra`` scenes
+    as tiles, plus ``--scenes`` of the validation set): what `splatfield compress --preset P` writes."""
+    from splatfield.compress import pipeline
+
+    scenes = {**_extra_scenes(args.extra), **validation_set(small=True)}
+    print("| scene | splats | fine-tuning | bytes | PSNR (dB) | LPIPS | quality | s |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name, scene in scenes.items():
+        if args.scenes and name not in args.scenes:
+            continue
+        for steps in (0, None):
+            t = time.perf_counter()
+            r = pipeline.compress(scene, args.preset, finetune=steps)
+            print(f"| {name} | {len(scene)} | {'none' if steps == 0 else 'preset default'} | {len(r.data)} | "
+                  f"{r.psnr:.2f} | {r.lpips:.4f} | {r.quality:.3f} | {time.perf_counter() - t:.0f} |", flush=True)
+
+
 def tuned_preset(args) -> None:
     """Bytes at a preset's target with fine-tuning: the preset's search as the pipeline runs it (merged
     candidates included), then ``--steps`` of fine-tuning at each quality ``--headroom`` below the searched one;
@@ -420,7 +439,7 @@ def tuned_preset(args) -> None:
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("experiment", choices=["allocation", "sweep", "rd", "coders", "predict", "prune", "search",
-                                           "finetune", "premerge", "tuned"])
+                                           "finetune", "premerge", "tuned", "pipeline"])
     p.add_argument("--preset", default="small", help="premerge: the preset whose target is met")
     p.add_argument("--fractions", type=float, nargs="+", default=[1.0, 0.55, 0.35, 0.25],
                    help="premerge: fractions of the splats to merge to first (1 = no merging; first = reference)")
@@ -440,7 +459,7 @@ def main() -> None:
     experiments = {"allocation": allocation, "sweep": sweep, "rd": rd, "coders": coders, "predict": prediction,
                    "prune": pruning, "search": search,
                    "finetune": finetuning, "premerge": premerge,
-                   "tuned": tuned_preset}
+                   "tuned": tuned_preset, "pipeline": pipeline_preset}
     experiments[args.experiment](args)
 
 
