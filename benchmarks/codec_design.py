@@ -18,6 +18,7 @@ Printed as markdown; docs/COMPRESSION.md quotes these tables with the command be
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 import time
 from pathlib import Path
@@ -140,9 +141,6 @@ def _interp_bytes(points: list[tuple[float, int]], target: float) -> float:
 
 def rd(args) -> None:
     """Bytes at 38 / 45 / 52 dB of each validation scene for one variant of the codec's constants."""
-    for item in args.set:
-        key, value = item.split("=")
-        setattr(codec, key, float(value))
     overrides = {k: (int(v) if v.isdigit() else v == "True" if v in ("True", "False") else float(v))
                  for k, v in (item.split("=") for item in args.settings)}
     scenes = validation_set(small=args.small)
@@ -375,10 +373,11 @@ def pipeline_preset(args) -> None:
     for name, scene in scenes.items():
         if args.scenes and name not in args.scenes:
             continue
-        for steps in (0, None):
+        for steps in (0, None) if args.finetunes is None else args.finetunes:
             t = time.perf_counter()
             r = pipeline.compress(scene, args.preset, finetune=steps)
-            print(f"| {name} | {len(scene)} | {'none' if steps == 0 else 'preset default'} | {len(r.data)} | "
+            label = "preset default" if steps is None else "none" if steps == 0 else f"{steps} steps"
+            print(f"| {name} | {len(scene)} | {label} | {len(r.data)} | "
                   f"{r.psnr:.2f} | {r.lpips:.4f} | {r.quality:.3f} | {time.perf_counter() - t:.0f} |", flush=True)
 
 
@@ -448,7 +447,10 @@ def main() -> None:
     p.add_argument("--headroom", type=float, nargs="+", default=[0.0, 0.25, 0.5, 0.75],
                    help="tuned: qualities below the searched one to fine-tune at")
     p.add_argument("--extra", nargs="*", default=[], help="tuned: scene files to add, as tiles (as_tile)")
-    p.add_argument("--set", nargs="*", default=[], help="codec constants, e.g. STEP_POSITION=0.0156")
+    p.add_argument("--finetunes", type=int, nargs="*", default=None,
+                   help="pipeline: fine-tuning steps to compress with (default: none, then the preset's)")
+    p.add_argument("--set", nargs="*", default=[],
+                   help="constants, e.g. STEP_POSITION=0.0156 (codec) or finetune.LOSS_POWER=2 (any mode)")
     p.add_argument("--settings", nargs="*", default=[], help="Settings fields, e.g. levels=1")
     p.add_argument("--q", type=float, nargs="+", default=[0.0])
     p.add_argument("--small", action="store_true")
@@ -456,6 +458,10 @@ def main() -> None:
     p.add_argument("--width", type=int, default=640)
     p.add_argument("--height", type=int, default=480)
     args = p.parse_args()
+    for item in args.set:  # NAME=VALUE (a codec constant) or MODULE.NAME=VALUE (of another splatfield.compress module)
+        key, value = item.split("=")
+        module, _, name = key.rpartition(".")
+        setattr(importlib.import_module(f"splatfield.compress.{module}") if module else codec, name, float(value))
     experiments = {"allocation": allocation, "sweep": sweep, "rd": rd, "coders": coders, "predict": prediction,
                    "prune": pruning, "search": search,
                    "finetune": finetuning, "premerge": premerge,

@@ -40,7 +40,7 @@ def compress(
         "--max-lpips", help="With --target-psnr: also keep the mean LPIPS at or below this.")] = None,
     finetune: Annotated[int | None, typer.Option(
         help="Self-distillation steps after quantisation (through the renderer, against the input's renders); "
-        "default 200 with --preset small, else 0.", min=0)] = None,
+        "default 400 with --preset small, else 0.", min=0)] = None,
     cameras: CamerasOption = None,
     codec: Annotated[CodecName, typer.Option(
         help="quantized (the default) or latent (SF-VAE latents; see docs/COMPRESSION.md).")] = CodecName.quantized,

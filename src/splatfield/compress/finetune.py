@@ -37,6 +37,7 @@ WIDTH, HEIGHT = 640, 480
 LR = 0.1  # Adam's learning rate on the offsets' logits
 SOFT = 0.4  # the first 40% of the steps learn free offsets
 STAGES = 4  # then each of four stages rounds and freezes another fifth; the last fifth is rounded at the end
+LOSS_POWER = 1.0  # the loss: mean |render - target|^LOSS_POWER (1: L1; 2: the squared error that PSNR measures)
 
 
 def _soft_rounding(x: Tensor) -> tuple[Tensor, Tensor]:
@@ -216,7 +217,7 @@ def finetune(q: Quantized, steps: int, original: Splats, cameras: Sequence[Camer
         if step >= soft and (step - soft) % stage_len == 0:
             model.freeze(min((step - soft) // stage_len + 1, STAGES) / (STAGES + 1))
         v = int(torch.randint(len(cams), (1,), generator=g))
-        loss = (render(model(), cams[v]).rgb - targets[v].to(torch.float64)).abs().mean()
+        loss = (render(model(), cams[v]).rgb - targets[v].to(torch.float64)).abs().pow(LOSS_POWER).mean()
         opt.zero_grad()
         loss.backward()
         opt.step()

@@ -46,8 +46,10 @@ class Preset:
 # small also fine-tunes the file it found and then tries lower qualities (_finetuned): where PSNR binds, fine-tuning
 # bought 1.8 dB at small's rate, and going lower while the target held made the file 19% smaller on temple_tile
 # (`python benchmarks/codec_design.py tuned`, docs/compression/design_tuned.md and COMPRESSION.md); the default
-# preset does not (its speed bar is without fine-tuning).
-SMALL_FINETUNE = 200
+# preset does not (its speed bar is without fine-tuning). 400 steps rather than 200: on the two validation tiles where
+# PSNR binds, 0.6% and 4.0% smaller files for 1.6x the time (`python benchmarks/codec_design.py pipeline --finetunes
+# 400 200`, docs/compression/design_finetune_loss.md).
+SMALL_FINETUNE = 400
 PRESETS = {
     "small": Preset(psnr=38.5, lpips=0.018, start=-3.5, merge_fractions=(0.55, 0.25), finetune=SMALL_FINETUNE),
     "balanced": Preset(psnr=45.5, lpips=0.0045, start=-2.0),
