@@ -365,9 +365,12 @@ def _extra_scenes(paths: list[str]) -> dict[str, sf.Splats]:
 def pipeline_preset(args) -> None:
     """The pipeline's own file at a preset, without fine-tuning and with the preset's default (``--extra`` scenes
     as tiles, plus ``--scenes`` of the validation set): what `splatfield compress --preset P` writes."""
+    from validation_scenes import merged_tile, tile_like
+
     from splatfield.compress import pipeline
 
-    scenes = {**_extra_scenes(args.extra), **validation_set(small=True)}
+    scenes = {"merged_tile_s8": merged_tile(), "tile_like_s7": tile_like(20000, seed=7),
+              **_extra_scenes(args.extra), **validation_set(small=True)}
     print("| scene | splats | fine-tuning | bytes | PSNR (dB) | LPIPS | quality | s |")
     print("|---|---|---|---|---|---|---|---|")
     for name, scene in scenes.items():

@@ -64,6 +64,8 @@ DEFAULT_PSNR_SLOPE = 6.0  # dB per quality unit: each unit halves every step
 MIN_HEADROOM = 0.05  # below this, a lower quality is not worth another fine-tuning
 MAX_HEADROOM = 1.0
 MAX_FINETUNES = 4  # fine-tunings per compression: the searched quality, then up to three lower ones
+PRUNE_FINETUNE_STEP = 0.375  # after the quality ladder, the kept quality with more pruning (half an offset step)
+MAX_PRUNE_FINETUNES = 2  # ... at most this many such fine-tunings
 
 
 def _encode(q: codec.Quantized, analysis: codec.Analysis, extra: dict[str, Any]) -> tuple[bytes, dict[str, int]]:
@@ -163,8 +165,8 @@ def compress(
         decode_at(quality)
     q = cache[quality]
     if finetune:
-        q, quality, images = _finetuned(q, quality, finetune, analysis, splats, cameras, fid, searched, target,
-                                        lpips_bound, images, decode_at, cache, stage, seconds)
+        q, quality, images = _finetuned(q, quality, prune_offset, finetune, analysis, splats, cameras, fid,
+                                        searched, target, lpips_bound, images, cache, stage, seconds)
     decoded = codec.dequantize(q)
     t = time.perf_counter()
     stage("entropy coding")
@@ -267,7 +269,7 @@ def _merged_search(splats: Splats, fraction: float, settings: codec.Settings, ca
     return analysis, offset, quality, images, cache
 
 
-def _finetuned(q, quality, steps, analysis, splats, cameras, fid, searched, target, lpips_bound, images, decode_at,
+def _finetuned(q, quality, prune_offset, steps, analysis, splats, cameras, fid, searched, target, lpips_bound, images,
                cache, stage, seconds):
     """The fine-tuning strategy of :func:`compress`; returns (quantized, quality, its renders or None).
 
@@ -277,25 +279,28 @@ def _finetuned(q, quality, steps, analysis, splats, cameras, fid, searched, targ
     measurements and the next lower quality tried; once one misses, the qualities between the lowest that met
     it and the highest that missed are bisected; at most MAX_FINETUNES fine-tunings in all. The lowest quality
     that meets the target is kept; without one, the scene fine-tuned at the searched quality is kept if it
-    measures better than not fine-tuning."""
+    measures better than not fine-tuning. Then the kept quality is fine-tuned again with its pruning offset
+    lowered by PRUNE_FINETUNE_STEP (more pruned) while that meets the target with a smaller file, at most
+    MAX_PRUNE_FINETUNES times: the quality ladder stops at MIN_HEADROOM with margin left, and on small tiles
+    fidelity is not monotone in the quality, so the margin is spent on the splats instead."""
     from .finetune import finetune, training_cameras
 
     t = time.perf_counter()
     stage("rendering fine-tuning targets")
     targets = render_all(splats, training_cameras(splats, cameras))
 
-    def tuned_at(qual: float):
-        stage(f"fine-tuning at quality {qual:.2f}")
-        if qual not in cache:
-            decode_at(qual)
-        return finetune(cache[qual], steps, splats, cameras, targets)
+    def tuned_at(qual: float, start: codec.Quantized | None = None, offset: float = prune_offset):
+        stage(f"fine-tuning at quality {qual:.2f}" + (f", pruning offset {offset:+g}" if start is not None else ""))
+        if start is None:
+            start = cache[qual] if qual in cache else codec.quantize(analysis, qual, prune_offset)
+        return finetune(start, steps, splats, cameras, targets)
 
-    def measured(tuned, qual: float):
+    def measured(tuned, qual: float, offset: float = prune_offset):
         imgs = render_all(codec.dequantize(tuned), fid.cameras)
         psnr = mean_psnr(imgs, fid.reference)
         lp = mean_lpips(imgs, fid.reference) if lpips_bound is not None else None
         ok = psnr >= target and (lp is None or lp <= lpips_bound)
-        fid.probes.append(Probe(qual, psnr, lp, ok, finetuned=True))
+        fid.probes.append(Probe(qual, psnr, lp, ok, finetuned=True, prune_offset=offset))
         return imgs, psnr, lp, ok
 
     try:
@@ -322,6 +327,17 @@ def _finetuned(q, quality, steps, analysis, splats, cameras, fid, searched, targ
             if missed is None:
                 tuned_probes = [p for p in fid.probes if p.finetuned]
                 headroom = _headroom(tuned_probes, lower, psnr, lp, target, lpips_bound)
+        offset = prune_offset
+        for _ in range(MAX_PRUNE_FINETUNES):
+            offset -= PRUNE_FINETUNE_STEP
+            pruned = codec.quantize(analysis, passed, offset)
+            if len(pruned) == len(kept[0]):  # nothing more pruned: this offset changes nothing
+                break
+            tuned = tuned_at(passed, pruned, offset)
+            imgs, psnr, lp, ok = measured(tuned, passed, offset)
+            if not ok or _size(tuned) >= _size(kept[0]):
+                break
+            kept = (tuned, passed, imgs)
         return kept
     finally:
         seconds["finetune"] = time.perf_counter() - t

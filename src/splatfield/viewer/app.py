@@ -1,0 +1,361 @@
+"""The live viewer: one or two scenes in a browser, on viser.
+
+``Viewer(scenes)`` starts a viser server that shows each scene as a Gaussian-splat node (WebGL in the browser),
+with a panel of what the scene is, its orbit and given cameras as viewpoints, and two ways to draw:
+
+- browser: viser's splat node; view-dependent colour is the scene's SH evaluated for the camera's position and
+  sent again when the camera has turned far enough (:func:`~splatfield.viewer.nodes.needs_recolour`);
+- reference: our renderer draws the client's exact view on the server (SH, optional antialiasing, colour,
+  depth or alpha) and streams it as the page's background; with two scenes also side by side, by a swipe line
+  or as their difference.
+
+Overlays: per-splat labels (``extras["label"]``: colour by label, hide one) and a selection box whose
+content exports as a ``splatfield edit`` command line.
+"""
+
+from __future__ import annotations
+
+import shlex
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from ..camera import Camera
+from ..orbit import orbit_cameras, robust_bounds
+from ..splats import Splats
+from .cameras import camera_from_pose, pose_of
+from .frames import CHANNELS, compose, reference_frame
+from .nodes import label_colours, needs_recolour, node_arrays, view_colours
+
+MODES = ("browser", "reference")
+ORBIT_VIEWS = 8
+JPEG_QUALITY = 90
+RECOLOUR_INTERVAL_S = 0.3  # at most this often are colours sent again while the camera moves
+
+
+@dataclass
+class ViewedScene:
+    """A scene to show, with what the panel says about it."""
+
+    splats: Splats
+    name: str = "scene"
+    path: str | None = None  # the file it came from (the exported edit command names it)
+    format: str | None = None
+
+    def summary(self) -> str:
+        """Markdown lines: name, format, count, SH degree, bounds."""
+        s = self.splats
+        lines = [f"**{self.name}**", f"format: {self.format or 'in memory'}", f"splats: {len(s):,}",
+                 f"SH degree: {s.sh_degree}"]
+        if len(s):
+            lo, hi = s.means.detach().amin(0).tolist(), s.means.detach().amax(0).tolist()
+            lines.append("bounds: (" + ", ".join(f"{v:.3g}" for v in lo) + ") .. ("
+                         + ", ".join(f"{v:.3g}" for v in hi) + ")")
+        if "label" in s.extras:
+            lines.append(f"labels: {len(torch.unique(s.extras['label']))}")
+        return "  \n".join(lines)
+
+
+@dataclass
+class _ClientState:
+    """Per browser tab: the camera it last reported and the reference frames it was sent."""
+
+    camera: Camera | None = None
+    frames_sent: int = 0
+    event: threading.Event = field(default_factory=threading.Event)
+
+
+class Viewer:
+    """A running viewer of one or two scenes; :meth:`stop` ends it.
+
+    Args:
+        scenes: one or two scenes (the second is compared with the first).
+        cameras: extra viewpoints (e.g. a capture's cameras), beside ``ORBIT_VIEWS`` auto-framed orbit views.
+        host, port: where the server listens (localhost by default: nothing outside the machine reaches it).
+        mode: "browser" or "reference" at start.
+    """
+
+    def __init__(self, scenes: Sequence[ViewedScene], cameras: Sequence[Camera] = (), host: str = "127.0.0.1",
+                 port: int = 8080, mode: str = "browser") -> None:
+        import viser
+
+        if not 1 <= len(scenes) <= 2:
+            raise ValueError(f"the viewer shows one or two scenes, got {len(scenes)}")
+        if mode not in MODES:
+            raise ValueError(f"unknown mode {mode!r}; choose one of {', '.join(MODES)}")
+        self.scenes = list(scenes)
+        first = self.scenes[0].splats
+        self.viewpoints = orbit_cameras(first, ORBIT_VIEWS) + list(cameras)
+        lo, hi = robust_bounds(first.means.detach()) if len(first) else (np.zeros(3) - 1, np.zeros(3) + 1)
+        self.centre, self.radius = (lo + hi) / 2, max(float(np.linalg.norm(hi - lo)) / 2, 1e-6)
+        self._lock = threading.Lock()
+        self._clients: dict[int, _ClientState] = {}
+        self._stopping = threading.Event()
+        self._eye_sent: np.ndarray | None = None
+        self._last_recolour = 0.0
+        self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        self.server.scene.set_up_direction("-y")  # graphdeco's frame: y down
+        self._hidden_labels: set[int] = set()
+        self._build_scene()
+        self._build_gui(mode)
+        self._set_initial_camera(self.viewpoints[0])
+        self.server.on_client_connect(self._on_connect)
+        self.server.on_client_disconnect(lambda c: self._clients.pop(c.client_id, None))
+        self._worker = threading.Thread(target=self._reference_loop, daemon=True)
+        self._worker.start()
+
+    # ------------------------------------------------------------------ public
+    @property
+    def url(self) -> str:
+        host = self.server.get_host()
+        return f"http://{'127.0.0.1' if host in ('0.0.0.0', '') else host}:{self.server.get_port()}"
+
+    @property
+    def frames_sent(self) -> int:
+        """Reference frames streamed so far, over all clients."""
+        return sum(c.frames_sent for c in self._clients.values())
+
+    def go_to(self, camera: Camera) -> None:
+        """Move every connected client's camera to ``camera``."""
+        pose = pose_of(camera, float(np.linalg.norm(camera.center - self.centre)) or self.radius)
+        for client in self.server.get_clients().values():
+            with client.atomic():
+                client.camera.fov = pose["fov"]
+                client.camera.position = pose["position"]
+                client.camera.look_at = pose["look_at"]
+                client.camera.up_direction = pose["up_direction"]
+
+    def stop(self) -> None:
+        self._stopping.set()
+        for c in list(self._clients.values()):
+            c.event.set()
+        self.server.stop()
+
+    # ------------------------------------------------------------------ scene nodes
+    def _build_scene(self) -> None:
+        eye = self.viewpoints[0].center
+        self._nodes = []
+        for i, scene in enumerate(self.scenes):
+            arr = node_arrays(scene.splats, eye)
+            handle = self.server.scene.add_gaussian_splats(
+                f"/scene_{'ab'[i]}", centers=arr.centers, covariances=arr.covariances, rgbs=arr.rgbs,
+                opacities=arr.opacities, scale=arr.unit, visible=i == 0)
+            self._nodes.append(handle)
+        self._eye_sent = eye
+        self._frustums_shown = []
+        for i, cam in enumerate(self.viewpoints):
+            frustum = self.server.scene.add_camera_frustum(
+                f"/viewpoints/{i:03d}", fov=2 * np.arctan(cam.height / (2 * cam.fy)), aspect=cam.width / cam.height,
+                scale=0.08 * self.radius, color=(90, 160, 255) if i >= ORBIT_VIEWS else (120, 120, 120),
+                wxyz=_wxyz(cam.camera_to_world[:3, :3]), position=cam.center, visible=False)
+            frustum.on_click(lambda _, cam=cam: self.go_to(cam))
+            self._frustums_shown.append(frustum)
+
+    def _colours(self, index: int, eye: np.ndarray | None) -> np.ndarray:
+        s = self.scenes[index].splats
+        if self._by_label is not None and self._by_label.value and "label" in s.extras:
+            rgb = label_colours(s.extras["label"].cpu().numpy())
+        else:
+            rgb = view_colours(s, eye)
+        return rgb
+
+    def _opacities(self, index: int) -> np.ndarray:
+        s = self.scenes[index].splats
+        op = s.opacities.detach().cpu().float().numpy()[:, None].copy()
+        if self._hidden_labels and "label" in s.extras:
+            op[np.isin(s.extras["label"].cpu().numpy(), sorted(self._hidden_labels))] = 0
+        return op
+
+    def _refresh_nodes(self, eye: np.ndarray | None) -> None:
+        with self._lock:
+            for i, handle in enumerate(self._nodes):
+                handle.rgbs = self._colours(i, eye)
+                handle.opacities = self._opacities(i)
+            self._eye_sent = eye
+            self._last_recolour = time.monotonic()
+
+    # ------------------------------------------------------------------ GUI
+    def _build_gui(self, mode: str) -> None:
+        gui = self.server.gui
+        with gui.add_folder("Scene"):
+            self._info = [gui.add_markdown(s.summary()) for s in self.scenes]
+        with gui.add_folder("Viewpoints"):
+            names = [c.name or f"view {i}" for i, c in enumerate(self.viewpoints)]
+            self._viewpoint = gui.add_dropdown("go to", names, initial_value=names[0])
+            self._viewpoint.on_update(lambda _: self.go_to(self.viewpoints[names.index(self._viewpoint.value)]))
+            self._frustums = gui.add_checkbox("show cameras", False)
+            self._frustums.on_update(lambda _: self._show_frustums(self._frustums.value))
+        with gui.add_folder("Rendering"):
+            self._mode = gui.add_dropdown("mode", MODES, initial_value=mode,
+                                          hint="browser: WebGL splats, SH for the camera; reference: our renderer")
+            self._channel = gui.add_dropdown("reference shows", CHANNELS, initial_value="rgb")
+            self._antialiased = gui.add_checkbox("antialiased (reference)", False)
+            self._fps = gui.add_markdown("")
+        for handle in (self._mode, self._channel, self._antialiased):
+            handle.on_update(lambda _: self._mode_changed())
+        self._show = self._split = None
+        if len(self.scenes) == 2:
+            with gui.add_folder("Compare"):
+                self._show = gui.add_dropdown("show", ("A", "B", "side by side", "swipe", "difference"),
+                                              initial_value="A", hint="side by side, swipe and difference draw "
+                                              "in reference mode")
+                self._split = gui.add_slider("swipe at", 0.0, 1.0, 0.01, 0.5)
+                swap = gui.add_button("toggle A / B")
+            swap.on_click(lambda _: self._toggle())
+            for handle in (self._show, self._split):
+                handle.on_update(lambda _: self._mode_changed())
+        self._by_label = None
+        labels = sorted({int(v) for s in self.scenes if "label" in s.splats.extras
+                         for v in torch.unique(s.splats.extras["label"]).tolist()})
+        if labels:
+            with gui.add_folder("Labels"):
+                self._by_label = gui.add_checkbox("colour by label", True)
+                pick = gui.add_dropdown("label", [str(v) for v in labels], initial_value=str(labels[0]))
+                shown = gui.add_checkbox("label shown", True)
+            self._by_label.on_update(lambda _: self._refresh_nodes(self._eye_sent))
+            pick.on_update(lambda _: setattr(shown, "value", int(pick.value) not in self._hidden_labels))
+
+            def toggle_label(_) -> None:
+                (self._hidden_labels.discard if shown.value else self._hidden_labels.add)(int(pick.value))
+                self._refresh_nodes(self._eye_sent)
+            shown.on_update(toggle_label)
+            self._refresh_nodes(self._eye_sent)
+        self._build_selection()
+
+    def _build_selection(self) -> None:
+        gui = self.server.gui
+        with gui.add_folder("Selection", expand_by_default=False):
+            enabled = gui.add_checkbox("selection box", False)
+            size = gui.add_vector3("box size", tuple([self.radius] * 3), min=(0.0, 0.0, 0.0), step=0.01)
+            count = gui.add_markdown("")
+            command = gui.add_text("edit command", "", disabled=False)
+        controls = self.server.scene.add_transform_controls("/selection", scale=0.5 * self.radius,
+                                                            disable_rotations=True, position=self.centre,
+                                                            visible=False)
+        box = self.server.scene.add_box("/selection/box", color=(255, 200, 0), dimensions=size.value,
+                                        wireframe=True, visible=False)
+
+        def update(_=None) -> None:
+            controls.visible = box.visible = enabled.value
+            box.dimensions = size.value
+            lo, hi = self.selection_box(np.asarray(controls.position), np.asarray(size.value))
+            inside = int(self.in_box(lo, hi).sum())
+            count.content = f"{inside:,} of {len(self.scenes[0].splats):,} splats inside"
+            corners = ",".join(f"{v:.4g}" for v in (*lo, *hi))
+            src = self.scenes[0].path or "SCENE"
+            stem = src.rsplit(".", 1)[0] if src != "SCENE" else "scene"
+            command.value = shlex.join(["splatfield", "edit", src, f"{stem}.crop.ply", "--crop-box", corners])
+        for handle in (enabled, size):
+            handle.on_update(update)
+        controls.on_update(update)
+        self._selection = (enabled, controls, size)
+        update()
+
+    @staticmethod
+    def selection_box(position: np.ndarray, size: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(min, max) corners of the axis-aligned box of ``size`` centred on ``position``."""
+        return position - size / 2, position + size / 2
+
+    def in_box(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Mask of the first scene's splats whose centre lies in the box (the rule of ``edit --crop-box``)."""
+        from ..edit.regions import in_box
+
+        return in_box(self.scenes[0].splats, lo, hi).cpu().numpy()
+
+    def _show_frustums(self, visible: bool) -> None:
+        for handle in self._frustums_shown:
+            handle.visible = visible
+
+    def _toggle(self) -> None:
+        assert self._show is not None
+        self._show.value = "B" if self._show.value == "A" else "A"
+
+    def _mode_changed(self) -> None:
+        reference = self._mode.value == "reference"
+        show = self._show.value if self._show is not None else "A"
+        if show in ("side by side", "swipe", "difference") and not reference:
+            self._mode.value = "reference"  # these layouts exist only as reference frames
+            return
+        for i, handle in enumerate(self._nodes):
+            handle.visible = not reference and show == "AB"[i]
+        if not reference:
+            for client in self.server.get_clients().values():
+                client.scene.set_background_image(None)
+        for c in self._clients.values():
+            c.event.set()
+
+    def _set_initial_camera(self, camera: Camera) -> None:
+        pose = pose_of(camera, float(np.linalg.norm(camera.center - self.centre)))
+        init = self.server.initial_camera
+        init.position, init.look_at, init.up = pose["position"], pose["look_at"], pose["up_direction"]
+        init.fov = pose["fov"]
+
+    # ------------------------------------------------------------------ clients and streaming
+    def _on_connect(self, client) -> None:
+        state = _ClientState()
+        self._clients[client.client_id] = state
+
+        def moved(cam) -> None:
+            state.camera = camera_from_pose(cam.position, cam.wxyz, cam.fov, max(cam.image_width, 1),
+                                            max(cam.image_height, 1))
+            if self._mode.value == "reference":
+                state.event.set()
+            elif needs_recolour(self._eye_sent, cam.position, self.centre) and \
+                    time.monotonic() - self._last_recolour > RECOLOUR_INTERVAL_S:
+                self._refresh_nodes(np.asarray(cam.position))
+        client.camera.on_update(moved)
+
+    def reference_image(self, camera: Camera) -> np.ndarray:
+        """The frame reference mode sends for ``camera`` with the panel's current settings."""
+        kw = {"channel": self._channel.value, "antialiased": self._antialiased.value}
+        show = self._show.value if self._show is not None else "A"
+        if show in ("A", "B"):
+            return reference_frame(self.scenes["AB".index(show)].splats, camera, **kw)
+        return compose(self.scenes[0].splats, self.scenes[1].splats, camera, show,
+                       split=self._split.value if self._split is not None else 0.5, **kw)
+
+    def _reference_loop(self) -> None:
+        started, frames = time.monotonic(), 0
+        while not self._stopping.is_set():
+            pending = [(cid, c) for cid, c in list(self._clients.items()) if c.event.is_set()]
+            if not pending:
+                time.sleep(0.005)
+                continue
+            for cid, state in pending:
+                state.event.clear()
+                client = self.server.get_clients().get(cid)
+                if client is None or state.camera is None or self._mode.value != "reference":
+                    continue
+                client.scene.set_background_image(self.reference_image(state.camera), format="jpeg",
+                                                  jpeg_quality=JPEG_QUALITY)
+                state.frames_sent += 1
+                frames += 1
+            now = time.monotonic()
+            if now - started > 1.0:
+                self._fps.content = f"reference: {frames / (now - started):.1f} frames/s"
+                started, frames = now, 0
+
+
+def _wxyz(rotation: np.ndarray) -> np.ndarray:
+    from ..geometry import rotmat_to_quat
+
+    return rotmat_to_quat(torch.as_tensor(rotation)[None])[0].numpy()
+
+
+def view(paths: Sequence[str], cameras: str | None = None, host: str = "127.0.0.1", port: int = 8080,
+         mode: str = "browser") -> Viewer:
+    """Load one or two scene files (any format ``sf.load`` reads) and a camera file, and start a :class:`Viewer`
+    (the library twin of ``splatfield view``); the caller stops it."""
+    from ..io import detect_format, load
+    from ..io.cameras import load_cameras
+
+    if not 1 <= len(paths) <= 2:
+        raise ValueError(f"view takes one or two scenes, got {len(paths)}")
+    prefixes = ("A: ", "B: ") if len(paths) == 2 else ("",)
+    scenes = [ViewedScene(load(p), name=prefix + str(p), path=str(p), format=detect_format(p))
+              for prefix, p in zip(prefixes, paths, strict=True)]
+    return Viewer(scenes, load_cameras(cameras) if cameras else (), host=host, port=port, mode=mode)
