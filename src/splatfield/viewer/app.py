@@ -77,10 +77,12 @@ class Viewer:
         cameras: extra viewpoints (e.g. a capture's cameras), beside ``ORBIT_VIEWS`` auto-framed orbit views.
         host, port: where the server listens (localhost by default: nothing outside the machine reaches it).
         mode: "browser" or "reference" at start.
+        background: (3,) colour in [0, 1] behind the splats in both modes (the panel changes it).
     """
 
     def __init__(self, scenes: Sequence[ViewedScene], cameras: Sequence[Camera] = (), host: str = "127.0.0.1",
-                 port: int = 8080, mode: str = "browser") -> None:
+                 port: int = 8080, mode: str = "browser",
+                 background: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
         import viser
 
         if not 1 <= len(scenes) <= 2:
@@ -101,7 +103,7 @@ class Viewer:
         self.server.scene.set_up_direction("-y")  # graphdeco's frame: y down
         self._hidden_labels: set[int] = set()
         self._build_scene()
-        self._build_gui(mode)
+        self._build_gui(mode, background)
         self._set_initial_camera(self.viewpoints[0])
         self.server.on_client_connect(self._on_connect)
         self.server.on_client_disconnect(lambda c: self._clients.pop(c.client_id, None))
@@ -179,7 +181,7 @@ class Viewer:
             self._last_recolour = time.monotonic()
 
     # ------------------------------------------------------------------ GUI
-    def _build_gui(self, mode: str) -> None:
+    def _build_gui(self, mode: str, background: tuple[float, float, float]) -> None:
         gui = self.server.gui
         with gui.add_folder("Scene"):
             self._info = [gui.add_markdown(s.summary()) for s in self.scenes]
@@ -194,8 +196,9 @@ class Viewer:
                                           hint="browser: WebGL splats, SH for the camera; reference: our renderer")
             self._channel = gui.add_dropdown("reference shows", CHANNELS, initial_value="rgb")
             self._antialiased = gui.add_checkbox("antialiased (reference)", False)
+            self._background = gui.add_rgb("background", tuple(int(round(255 * c)) for c in background))
             self._fps = gui.add_markdown("")
-        for handle in (self._mode, self._channel, self._antialiased):
+        for handle in (self._mode, self._channel, self._antialiased, self._background):
             handle.on_update(lambda _: self._mode_changed())
         self._show = self._split = None
         if len(self.scenes) == 2:
@@ -284,9 +287,17 @@ class Viewer:
             handle.visible = not reference and show == "AB"[i]
         if not reference:
             for client in self.server.get_clients().values():
-                client.scene.set_background_image(None)
+                self._plain_background(client)
         for c in self._clients.values():
             c.event.set()
+
+    @property
+    def background(self) -> tuple[float, float, float]:
+        return tuple(c / 255 for c in self._background.value)  # type: ignore[return-value]
+
+    def _plain_background(self, client) -> None:
+        """Browser mode: the page behind the splats in the background colour (a one-pixel image, stretched)."""
+        client.scene.set_background_image(np.array(self._background.value, np.uint8).reshape(1, 1, 3), format="png")
 
     def _set_initial_camera(self, camera: Camera) -> None:
         pose = pose_of(camera, float(np.linalg.norm(camera.center - self.centre)))
@@ -298,6 +309,8 @@ class Viewer:
     def _on_connect(self, client) -> None:
         state = _ClientState()
         self._clients[client.client_id] = state
+        if self._mode.value == "browser":
+            self._plain_background(client)
 
         def moved(cam) -> None:
             state.camera = camera_from_pose(cam.position, cam.wxyz, cam.fov, max(cam.image_width, 1),
@@ -311,7 +324,7 @@ class Viewer:
 
     def reference_image(self, camera: Camera) -> np.ndarray:
         """The frame reference mode sends for ``camera`` with the panel's current settings."""
-        kw = {"channel": self._channel.value, "antialiased": self._antialiased.value}
+        kw = {"channel": self._channel.value, "antialiased": self._antialiased.value, "background": self.background}
         show = self._show.value if self._show is not None else "A"
         if show in ("A", "B"):
             return reference_frame(self.scenes["AB".index(show)].splats, camera, **kw)
@@ -347,7 +360,7 @@ def _wxyz(rotation: np.ndarray) -> np.ndarray:
 
 
 def view(paths: Sequence[str], cameras: str | None = None, host: str = "127.0.0.1", port: int = 8080,
-         mode: str = "browser") -> Viewer:
+         mode: str = "browser", background: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Viewer:
     """Load one or two scene files (any format ``sf.load`` reads) and a camera file, and start a :class:`Viewer`
     (the library twin of ``splatfield view``); the caller stops it."""
     from ..io import detect_format, load
@@ -358,4 +371,5 @@ def view(paths: Sequence[str], cameras: str | None = None, host: str = "127.0.0.
     prefixes = ("A: ", "B: ") if len(paths) == 2 else ("",)
     scenes = [ViewedScene(load(p), name=prefix + str(p), path=str(p), format=detect_format(p))
               for prefix, p in zip(prefixes, paths, strict=True)]
-    return Viewer(scenes, load_cameras(cameras) if cameras else (), host=host, port=port, mode=mode)
+    return Viewer(scenes, load_cameras(cameras) if cameras else (), host=host, port=port, mode=mode,
+                  background=background)

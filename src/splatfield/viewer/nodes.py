@@ -92,4 +92,4 @@ def needs_recolour(sent_from: np.ndarray | None, eye: np.ndarray, centre: np.nda
     if na == 0 or nb == 0:
         return bool(na != nb)
     angle = math.degrees(math.acos(float(np.clip(a @ b / (na * nb), -1, 1))))
-    return angle > degrees or abs(nb / na - 1) > 0.2
+    return bool(angle > degrees or abs(nb / na - 1) > 0.2)
