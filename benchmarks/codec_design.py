@@ -382,6 +382,10 @@ def pipeline_preset(args) -> None:
             label = "preset default" if steps is None else "none" if steps == 0 else f"{steps} steps"
             print(f"| {name} | {len(scene)} | {label} | {len(r.data)} | "
                   f"{r.psnr:.2f} | {r.lpips:.4f} | {r.quality:.3f} | {time.perf_counter() - t:.0f} |", flush=True)
+            tuned = [f"q {p.quality:.3f} offset {p.prune_offset:+g}: {p.psnr:.2f} dB, {p.lpips or 0:.4f}, {p.bytes} B"
+                     f"{'' if p.passed else ' (missed)'}" for p in r.probes if p.finetuned]
+            if tuned:
+                print(f"|   fine-tuned probes: {'; '.join(tuned)} |", flush=True)
 
 
 def tuned_preset(args) -> None:
@@ -464,7 +468,8 @@ def main() -> None:
     for item in args.set:  # NAME=VALUE (a codec constant) or MODULE.NAME=VALUE (of another splatfield.compress module)
         key, value = item.split("=")
         module, _, name = key.rpartition(".")
-        setattr(importlib.import_module(f"splatfield.compress.{module}") if module else codec, name, float(value))
+        target = importlib.import_module(f"splatfield.compress.{module}") if module else codec
+        setattr(target, name, type(getattr(target, name))(value))  # an int constant stays an int
     experiments = {"allocation": allocation, "sweep": sweep, "rd": rd, "coders": coders, "predict": prediction,
                    "prune": pruning, "search": search,
                    "finetune": finetuning, "premerge": premerge,

@@ -123,3 +123,13 @@ def test_init_files_only_re_export(name):
         if isinstance(node, ast.FunctionDef) and node.name == "__getattr__":
             continue
         pytest.fail(f"{MODULES[name]}:{node.lineno}: {type(node).__name__} in an __init__ file (only re-exports)")
+
+
+def test_the_viewer_and_the_cli_are_leaves():
+    """Nothing in the core imports the viewer or the CLI (the viewer needs viser, an optional dependency); the CLI
+    may import the viewer and ``python -m splatfield`` the CLI."""
+    allowed = {"splatfield.viewer": ("splatfield.cli",), "splatfield.cli": ("splatfield.__main__",)}
+    for leaf, users in allowed.items():
+        importers = sorted(name for name in MODULES if not name.startswith((leaf, *users))
+                           and any(t == leaf or t.startswith(leaf + ".") for t in imports_of(name)))
+        assert not importers, f"{leaf} is imported by {importers}"

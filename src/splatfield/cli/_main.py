@@ -30,6 +30,7 @@ from . import lod as _lod  # noqa: F401
 from . import scene as _scene  # noqa: F401
 from . import segment as _segment  # noqa: F401
 from . import vae as _vae  # noqa: F401
+from . import view as _view  # noqa: F401
 from ._app import app, console
 
 EXIT_ERROR = 1

@@ -300,7 +300,7 @@ def _finetuned(q, quality, prune_offset, steps, analysis, splats, cameras, fid, 
         psnr = mean_psnr(imgs, fid.reference)
         lp = mean_lpips(imgs, fid.reference) if lpips_bound is not None else None
         ok = psnr >= target and (lp is None or lp <= lpips_bound)
-        fid.probes.append(Probe(qual, psnr, lp, ok, finetuned=True, prune_offset=offset))
+        fid.probes.append(Probe(qual, psnr, lp, ok, finetuned=True, prune_offset=offset, bytes=_size(tuned)))
         return imgs, psnr, lp, ok
 
     try:

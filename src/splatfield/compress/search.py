@@ -29,7 +29,8 @@ DB_PER_QUALITY = 6.0  # a unit of quality halves every step: about 6 dB where er
 class Probe:
     """One measured quality: ``psnr`` (mean over views), ``lpips`` (None when not measured), whether it met
     the target, whether the scene measured was fine-tuned, the pruning offset it was quantised with, and
-    whether it was a screening probe (half the views, PSNR only: the pruning offset's choice)."""
+    whether it was a screening probe (half the views, PSNR only: the pruning offset's choice); fine-tuned probes
+    also carry their streams' ``bytes``."""
 
     quality: float
     psnr: float
@@ -38,6 +39,7 @@ class Probe:
     finetuned: bool = False
     prune_offset: float = 0.0
     screening: bool = False
+    bytes: int | None = None
 
 
 @dataclass

@@ -105,6 +105,7 @@ class Viewer:
         self._build_scene()
         self._build_gui(mode, background)
         self._set_initial_camera(self.viewpoints[0])
+        self._plain_background(self.server)  # in the scene's state: new clients and exported pages get it
         self.server.on_client_connect(self._on_connect)
         self.server.on_client_disconnect(lambda c: self._clients.pop(c.client_id, None))
         self._worker = threading.Thread(target=self._reference_loop, daemon=True)
@@ -295,9 +296,10 @@ class Viewer:
     def background(self) -> tuple[float, float, float]:
         return tuple(c / 255 for c in self._background.value)  # type: ignore[return-value]
 
-    def _plain_background(self, client) -> None:
-        """Browser mode: the page behind the splats in the background colour (a one-pixel image, stretched)."""
-        client.scene.set_background_image(np.array(self._background.value, np.uint8).reshape(1, 1, 3), format="png")
+    def _plain_background(self, target) -> None:
+        """Browser mode: behind the splats, the background colour (a one-pixel image, stretched), for one client
+        or (``target`` the server) for all."""
+        target.scene.set_background_image(np.array(self._background.value, np.uint8).reshape(1, 1, 3), format="png")
 
     def _set_initial_camera(self, camera: Camera) -> None:
         pose = pose_of(camera, float(np.linalg.norm(camera.center - self.centre)))
@@ -309,8 +311,6 @@ class Viewer:
     def _on_connect(self, client) -> None:
         state = _ClientState()
         self._clients[client.client_id] = state
-        if self._mode.value == "browser":
-            self._plain_background(client)
 
         def moved(cam) -> None:
             state.camera = camera_from_pose(cam.position, cam.wxyz, cam.fov, max(cam.image_width, 1),
