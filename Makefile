@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup demo test lint bench clean
+.PHONY: setup demo test lint bench clean chromium
 
 setup: $(STAMP)
 
@@ -22,6 +22,12 @@ node_modules/.installed: package.json
 	npm install --no-audit --no-fund --silent
 	touch $@
 
+# The viewer's browser tests drive Debian's chromium through playwright (which cannot download browsers here).
+SUDO := $(shell [ "$$(id -u)" -eq 0 ] || echo sudo)
+chromium:
+	@command -v chromium >/dev/null 2>&1 || $(SUDO) apt-get install -y -q chromium >/dev/null 2>&1 || \
+		{ $(SUDO) apt-get update -q >/dev/null && $(SUDO) apt-get install -y -q chromium >/dev/null; }
+
 demo: setup
 	$(VENV)/bin/splatfield example out/demo/example.ply
 	$(VENV)/bin/splatfield info out/demo/example.ply
@@ -30,7 +36,7 @@ demo: setup
 	$(VENV)/bin/splatfield vae eval out/demo/example.ply --out out/demo/vae --views 4 --width 480 --height 360 \
 		--field-samples 500
 
-test: setup node_modules/.installed
+test: setup node_modules/.installed chromium
 	$(VENV)/bin/ruff check src tests benchmarks
 	$(PY) -m pytest -q tests
 

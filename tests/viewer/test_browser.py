@@ -120,3 +120,25 @@ def test_two_scenes_toggle_and_side_by_side(open_viewer, shared_scene):
         return compose(a.splats, b.splats, cam, "side by side", background=WHITE).astype(np.float64)
     assert renders_like(page, viewer, both, iou=0.9, psnr=28.0)
     assert viewer.frames_sent >= 1
+
+
+def test_the_exported_page_draws_the_scene_without_a_server(browser, shared_scene, tmp_path):
+    from splatfield.viewer import export_html
+
+    scene = scene_from(shared_scene, "fruit_drops_sh3.ply")
+    page_file = tmp_path / "fruit.html"
+    export_html(scene.splats, page_file, background=WHITE)
+    page = browser.new_page(viewport=SIZE)
+    try:
+        page.goto(page_file.as_uri())
+        page.add_style_tag(content=HIDE_OVERLAYS)
+        first_view = sf.orbit_cameras(scene.splats, 1, SIZE["width"], SIZE["height"])[0]
+        expected = rendered(scene.splats)(first_view)
+        seen = {}
+
+        def drawn() -> bool:
+            seen["agreement"] = agreement(screenshot(page), expected)
+            return seen["agreement"][0] >= 0.9 and seen["agreement"][1] >= 20.0
+        assert wait_until(drawn, RENDER_TIMEOUT), seen
+    finally:
+        page.close()

@@ -15,7 +15,7 @@ from ._app import CamerasOption, _background, app, console
 def view(
     scene: Annotated[Path, typer.Argument(help="A splat file (any format splatfield reads).")],
     scene2: Annotated[Path | None, typer.Argument(help="A second scene to compare with the first.")] = None,
-    port: Annotated[int, typer.Option(min=1, max=65535, help="Port of the web server.")] = 8080,
+    port: Annotated[int, typer.Option(min=0, max=65535, help="Port of the web server (0: any free one).")] = 8080,
     host: Annotated[str, typer.Option(help="Address to listen on; 0.0.0.0 lets other machines connect.")] = "127.0.0.1",
     cameras: CamerasOption = None,
     mode: Annotated[str, typer.Option(help="browser (WebGL splats) or reference (our renderer).")] = "browser",
@@ -54,9 +54,10 @@ def export_html(
     Example: [bold]splatfield export-html scene.ply scene.html[/bold]
     """
     from ..viewer import export_html as write_page
-    from ._app import _check_destination, _load
+    from ._app import _load
 
-    _check_destination(out)
+    if not out.parent.is_dir():  # checked before the scene loads, so that a wrong path fails at once
+        raise FileNotFoundError(f"cannot write {out}: folder {out.parent} does not exist")
     splats = _load(scene)
     size = write_page(splats, out, background=_background(background), name=scene.name)
     console.print(f"wrote {out} ({size / 1e6:.1f} MB, {len(splats):,} splats)")

@@ -20,6 +20,8 @@ import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -29,9 +31,13 @@ from ..orbit import orbit_cameras, robust_bounds
 from ..splats import Splats
 from .cameras import camera_from_pose, pose_of
 from .frames import CHANNELS, compose, reference_frame
-from .nodes import label_colours, needs_recolour, node_arrays, view_colours
+from .nodes import label_colours, needs_recolour, node_arrays, scene_unit, view_colours
 
 MODES = ("browser", "reference")
+SHOW_BROWSER = ("A", "B", "A + B")  # what browser mode can show of two scenes
+SHOW_REFERENCE = ("side by side", "swipe", "difference")  # layouts that exist only as reference frames
+CONTACT_COLOUR = (1.0, 0.0, 0.0)
+DEFAULT_TAU = 4.0  # pixels: a level-of-detail tree is cut to nodes that look no larger than this
 ORBIT_VIEWS = 8
 JPEG_QUALITY = 90
 RECOLOUR_INTERVAL_S = 0.3  # at most this often are colours sent again while the camera moves
@@ -45,6 +51,7 @@ class ViewedScene:
     name: str = "scene"
     path: str | None = None  # the file it came from (the exported edit command names it)
     format: str | None = None
+    tree: Any = None  # a level-of-detail tree (lod.open_tree): ``splats`` is then its cut for the camera
 
     def summary(self) -> str:
         """Markdown lines: name, format, count, SH degree, bounds."""
@@ -57,6 +64,8 @@ class ViewedScene:
                          + ", ".join(f"{v:.3g}" for v in hi) + ")")
         if "label" in s.extras:
             lines.append(f"labels: {len(torch.unique(s.extras['label']))}")
+        if self.tree is not None:
+            lines.append(f"level-of-detail tree: {self.tree.num_leaves:,} leaves, {self.tree.num_nodes:,} nodes")
         return "  \n".join(lines)
 
 
@@ -102,6 +111,8 @@ class Viewer:
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
         self.server.scene.set_up_direction("-y")  # graphdeco's frame: y down
         self._hidden_labels: set[int] = set()
+        self._contacts: tuple[np.ndarray, np.ndarray] | None = None  # splats collide() found touching, per scene
+        self._tau = None  # the level-of-detail slider, when a scene is a tree
         self._build_scene()
         self._build_gui(mode, background)
         self._set_initial_camera(self.viewpoints[0])
@@ -123,7 +134,8 @@ class Viewer:
         return sum(c.frames_sent for c in self._clients.values())
 
     def go_to(self, camera: Camera) -> None:
-        """Move every connected client's camera to ``camera``."""
+        """Move every connected client's camera to ``camera`` (its pose and vertical field of view; each client
+        keeps its canvas size)."""
         pose = pose_of(camera, float(np.linalg.norm(camera.center - self.centre)) or self.radius)
         for client in self.server.get_clients().values():
             with client.atomic():
@@ -131,6 +143,7 @@ class Viewer:
                 client.camera.position = pose["position"]
                 client.camera.look_at = pose["look_at"]
                 client.camera.up_direction = pose["up_direction"]
+            self._camera_moved(client.client_id, client.camera)  # the page does not echo a move it was sent
 
     def stop(self) -> None:
         self._stopping.set()
@@ -140,15 +153,9 @@ class Viewer:
 
     # ------------------------------------------------------------------ scene nodes
     def _build_scene(self) -> None:
-        eye = self.viewpoints[0].center
-        self._nodes = []
-        for i, scene in enumerate(self.scenes):
-            arr = node_arrays(scene.splats, eye)
-            handle = self.server.scene.add_gaussian_splats(
-                f"/scene_{'ab'[i]}", centers=arr.centers, covariances=arr.covariances, rgbs=arr.rgbs,
-                opacities=arr.opacities, scale=arr.unit, visible=i == 0)
-            self._nodes.append(handle)
-        self._eye_sent = eye
+        self._nodes: dict[int, Any] = {}  # scene index -> its splat node; only shown scenes have one
+        self._unit = scene_unit(self.scenes[0].splats)  # one unit for both scenes: "A + B" shows them together
+        self._eye_sent = self.viewpoints[0].center
         self._frustums_shown = []
         for i, cam in enumerate(self.viewpoints):
             frustum = self.server.scene.add_camera_frustum(
@@ -164,6 +171,8 @@ class Viewer:
             rgb = label_colours(s.extras["label"].cpu().numpy())
         else:
             rgb = view_colours(s, eye)
+        if self._contacts is not None:
+            rgb[self._contacts[index]] = CONTACT_COLOUR
         return rgb
 
     def _opacities(self, index: int) -> np.ndarray:
@@ -173,9 +182,25 @@ class Viewer:
             op[np.isin(s.extras["label"].cpu().numpy(), sorted(self._hidden_labels))] = 0
         return op
 
+    def _show_nodes(self, indices: Sequence[int]) -> None:
+        """Only the scenes ``indices`` as splat nodes in the browser. Nodes are removed rather than hidden: with
+        software WebGL a hidden node of biker's size still slowed every frame of the page ~40x."""
+        with self._lock:
+            for i in [i for i in self._nodes if i not in indices]:
+                self._nodes.pop(i).remove()
+            for index in indices:
+                if index not in self._nodes:
+                    self._add_node(index)
+
+    def _add_node(self, index: int) -> None:
+        arr = node_arrays(self.scenes[index].splats, self._eye_sent, unit=self._unit)
+        self._nodes[index] = self.server.scene.add_gaussian_splats(
+            f"/scene_{'ab'[index]}", centers=arr.centers, covariances=arr.covariances,
+            rgbs=self._colours(index, self._eye_sent), opacities=self._opacities(index), scale=arr.unit)
+
     def _refresh_nodes(self, eye: np.ndarray | None) -> None:
         with self._lock:
-            for i, handle in enumerate(self._nodes):
+            for i, handle in self._nodes.items():
                 handle.rgbs = self._colours(i, eye)
                 handle.opacities = self._opacities(i)
             self._eye_sent = eye
@@ -204,9 +229,8 @@ class Viewer:
         self._show = self._split = None
         if len(self.scenes) == 2:
             with gui.add_folder("Compare"):
-                self._show = gui.add_dropdown("show", ("A", "B", "side by side", "swipe", "difference"),
-                                              initial_value="A", hint="side by side, swipe and difference draw "
-                                              "in reference mode")
+                self._show = gui.add_dropdown("show", SHOW_BROWSER + SHOW_REFERENCE, initial_value="A",
+                                              hint="side by side, swipe and difference draw in reference mode")
                 self._split = gui.add_slider("swipe at", 0.0, 1.0, 0.01, 0.5)
                 swap = gui.add_button("toggle A / B")
             swap.on_click(lambda _: self._toggle())
@@ -229,6 +253,9 @@ class Viewer:
             shown.on_update(toggle_label)
             self._refresh_nodes(self._eye_sent)
         self._build_selection()
+        self._build_lod()
+        self._build_collision()
+        self._mode_changed()  # node visibility for the starting mode
 
     def _build_selection(self) -> None:
         gui = self.server.gui
@@ -257,7 +284,83 @@ class Viewer:
             handle.on_update(update)
         controls.on_update(update)
         self._selection = (enabled, controls, size)
+        self._edit_command = command
         update()
+
+    @property
+    def edit_command(self) -> str:
+        """The ``splatfield edit`` command line that crops the first scene to the selection box."""
+        return self._edit_command.value
+
+    def _build_lod(self) -> None:
+        """A tau slider for scenes that are level-of-detail trees: each is shown as its cut for the camera."""
+        if not any(s.tree is not None for s in self.scenes):
+            return
+        gui = self.server.gui
+        with gui.add_folder("Level of detail"):
+            self._tau = gui.add_slider("tau (pixels)", 0.0, 64.0, 0.5, DEFAULT_TAU,
+                                       hint="the coarsest nodes that look no larger than this; 0: the leaves")
+            self._lod_info = gui.add_markdown("")
+        self._tau.on_update(lambda _: self.recut())
+        self._cut_camera = self.viewpoints[0]
+        self.recut()
+
+    def recut(self, camera: Camera | None = None) -> None:
+        """Cut every tree scene again at the slider's tau for ``camera`` (default: the last one cut for)."""
+        from ..lod import cut
+
+        if self._tau is None:
+            return
+        self._cut_camera = camera or self._cut_camera
+        lines = []
+        for i, scene in enumerate(self.scenes):
+            if scene.tree is None:
+                continue
+            scene.splats = cut(scene.tree, [self._cut_camera], float(self._tau.value))
+            lines.append(f"{scene.name}: {len(scene.splats):,} nodes (the tree has {scene.tree.num_leaves:,} leaves)")
+            with self._lock:
+                if i in self._nodes:
+                    self._nodes.pop(i).remove()
+                    self._add_node(i)
+        self._lod_info.content = "  \n".join(lines)
+        for info, scene in zip(self._info, self.scenes, strict=True):
+            info.content = scene.summary()
+        for c in self._clients.values():
+            c.event.set()
+
+    def _build_collision(self) -> None:
+        """With two scenes: ``collide``'s verdict, its hulls and the contacting splats, on request."""
+        if len(self.scenes) != 2:
+            return
+        gui = self.server.gui
+        with gui.add_folder("Collision", expand_by_default=False):
+            run = gui.add_button("test collision", hint="splatfield collide A B: hulls, margin, contacts")
+            self._collision_info = gui.add_markdown("")
+        run.on_click(lambda _: self.collide())
+
+    def collide(self):
+        """Run :func:`~splatfield.edit.collide.collide` on the two scenes and show its hulls (A blue, B orange),
+        the box around the contacts (red) and the contacting splats (red); returns the :class:`Collision`."""
+        from scipy.spatial import ConvexHull
+
+        from ..edit.collide import collide
+
+        a, b = (s.splats for s in self.scenes)
+        result = collide(a, b)
+        for name, vertices, colour in (("a", result.hull_a, (60, 120, 255)), ("b", result.hull_b, (255, 140, 40))):
+            if len(vertices) >= 4:
+                faces = ConvexHull(vertices).simplices
+                self.server.scene.add_mesh_simple(f"/collision/hull_{name}", vertices.astype(np.float32),
+                                                  faces.astype(np.uint32), color=colour, opacity=0.25)
+        if result.contact_box is not None:
+            lo, hi = result.contact_box
+            self.server.scene.add_box("/collision/contacts", color=(255, 0, 0), dimensions=np.maximum(hi - lo, 1e-6),
+                                      wireframe=True, position=(lo + hi) / 2)
+        self._contacts = (result.contact_mask_a.cpu().numpy(), result.contact_mask_b.cpu().numpy())
+        self._collision_info.content = (f"{result.verdict}: margin {result.margin:.4g} "
+                                        f"(bound {result.margin_bound:.4g}), {result.contacts:,} contacting pairs")
+        self._refresh_nodes(self._eye_sent)
+        return result
 
     @staticmethod
     def selection_box(position: np.ndarray, size: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -281,11 +384,10 @@ class Viewer:
     def _mode_changed(self) -> None:
         reference = self._mode.value == "reference"
         show = self._show.value if self._show is not None else "A"
-        if show in ("side by side", "swipe", "difference") and not reference:
+        if show in SHOW_REFERENCE and not reference:
             self._mode.value = "reference"  # these layouts exist only as reference frames
             return
-        for i, handle in enumerate(self._nodes):
-            handle.visible = not reference and show == "AB"[i]
+        self._show_nodes(() if reference else (0, 1) if show == "A + B" else ("AB".index(show),))
         if not reference:
             for client in self.server.get_clients().values():
                 self._plain_background(client)
@@ -312,15 +414,23 @@ class Viewer:
         state = _ClientState()
         self._clients[client.client_id] = state
 
-        def moved(cam) -> None:
-            state.camera = camera_from_pose(cam.position, cam.wxyz, cam.fov, max(cam.image_width, 1),
-                                            max(cam.image_height, 1))
-            if self._mode.value == "reference":
-                state.event.set()
-            elif needs_recolour(self._eye_sent, cam.position, self.centre) and \
-                    time.monotonic() - self._last_recolour > RECOLOUR_INTERVAL_S:
-                self._refresh_nodes(np.asarray(cam.position))
-        client.camera.on_update(moved)
+        client.camera.on_update(lambda cam: self._camera_moved(client.client_id, cam))
+
+    def _camera_moved(self, client_id: int, cam) -> None:
+        """A client's camera changed (it reported a move, or :meth:`go_to` moved it): a new reference frame, or
+        colours for the new eye once it has moved far enough."""
+        state = self._clients.get(client_id)
+        if state is None:
+            return
+        state.camera = camera_from_pose(cam.position, cam.wxyz, cam.fov, max(cam.image_width, 1),
+                                        max(cam.image_height, 1))
+        if self._tau is not None and needs_recolour(self._cut_camera.center, cam.position, self.centre):
+            self.recut(state.camera)
+        if self._mode.value == "reference":
+            state.event.set()
+        elif needs_recolour(self._eye_sent, cam.position, self.centre) and \
+                time.monotonic() - self._last_recolour > RECOLOUR_INTERVAL_S:
+            self._refresh_nodes(np.asarray(cam.position))
 
     def reference_image(self, camera: Camera) -> np.ndarray:
         """The frame reference mode sends for ``camera`` with the panel's current settings."""
@@ -328,6 +438,10 @@ class Viewer:
         show = self._show.value if self._show is not None else "A"
         if show in ("A", "B"):
             return reference_frame(self.scenes["AB".index(show)].splats, camera, **kw)
+        if show == "A + B":
+            degree = max(s.splats.sh_degree for s in self.scenes)
+            both = Splats.concat([s.splats.without_extras().with_sh_degree(degree) for s in self.scenes])
+            return reference_frame(both, camera, **kw)
         return compose(self.scenes[0].splats, self.scenes[1].splats, camera, show,
                        split=self._split.value if self._split is not None else 0.5, **kw)
 
@@ -365,11 +479,21 @@ def view(paths: Sequence[str], cameras: str | None = None, host: str = "127.0.0.
     (the library twin of ``splatfield view``); the caller stops it."""
     from ..io import detect_format, load
     from ..io.cameras import load_cameras
+    from ..lod import cut, open_tree
+    from ..lod.store import INDEX
 
     if not 1 <= len(paths) <= 2:
         raise ValueError(f"view takes one or two scenes, got {len(paths)}")
     prefixes = ("A: ", "B: ") if len(paths) == 2 else ("",)
-    scenes = [ViewedScene(load(p), name=prefix + str(p), path=str(p), format=detect_format(p))
-              for prefix, p in zip(prefixes, paths, strict=True)]
+    scenes = []
+    for prefix, p in zip(prefixes, paths, strict=True):
+        if Path(p).is_dir() and (Path(p) / INDEX).is_file():  # a level-of-detail tree: shown as its cut
+            tree = open_tree(p)
+            corners = np.asarray(tree.bounds[np.asarray(tree.roots)]).reshape(-1, 3)  # the roots' boxes
+            first = orbit_cameras(corners, 1)[0]
+            scenes.append(ViewedScene(cut(tree, [first], DEFAULT_TAU), name=prefix + str(p), path=str(p),
+                                      format="level-of-detail tree", tree=tree))
+        else:
+            scenes.append(ViewedScene(load(p), name=prefix + str(p), path=str(p), format=detect_format(p)))
     return Viewer(scenes, load_cameras(cameras) if cameras else (), host=host, port=port, mode=mode,
                   background=background)
