@@ -1,6 +1,6 @@
 """The viewer's two bars on this machine: start-up time for biker and reference-mode streaming at 640x480.
 
-Usage: python benchmarks/bench_viewer.py [--seconds S] [--screenshots DIR]
+Usage: python benchmarks/bench_viewer.py [--seconds S] [--screenshots DIR]   (default DIR: docs/viewer)
 
 - start-up: ``splatfield view biker.compressed.ply --port 0`` run as a user runs it, timed from the process
   start to the line with the address (Python start, imports, loading, the server up), then to the first
@@ -9,7 +9,7 @@ Usage: python benchmarks/bench_viewer.py [--seconds S] [--screenshots DIR]
 - streaming: the page at 640x480 in reference mode while the mouse drags the view round (playwright's mouse,
   30 moves a second); frames our renderer drew and sent per second, over ``--seconds``.
 
-``--screenshots DIR`` also writes the screenshots of docs/VIEWER.md (browser and reference mode, depth, two
+It also writes the screenshots of docs/VIEWER.md (browser and reference mode, depth, two
 scenes side by side and their difference, labels).
 """
 
@@ -143,7 +143,7 @@ def screenshots(browser, out: Path) -> list[str]:
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--seconds", type=float, default=10.0)
-    p.add_argument("--screenshots", type=Path)
+    p.add_argument("--screenshots", type=Path, default=HERE.parent / "docs" / "viewer")
     args = p.parse_args()
     from playwright.sync_api import sync_playwright
 
@@ -152,7 +152,7 @@ def main() -> None:
         browser = pw.chromium.launch(executable_path="/usr/bin/chromium", args=FLAGS)
         t_url, t_frame = startup(browser, biker)
         rate, frames = streaming(browser, biker, args.seconds)
-        shots = screenshots(browser, args.screenshots) if args.screenshots else []
+        shots = screenshots(browser, args.screenshots)
         browser.close()
     print("| measurement | result | bar |")
     print("|---|---|---|")
@@ -160,8 +160,7 @@ def main() -> None:
     print(f"| ... to the first frame drawn in headless chromium (software WebGL) | {t_frame:.1f} s | - |")
     print(f"| reference mode, biker at 640x480, the view dragged round for {args.seconds:g} s | "
           f"{rate:.1f} frames/s ({frames} frames) | >= 4 frames/s |")
-    for name in shots:
-        print(f"\n![{name}]({args.screenshots.name}/{name})")
+    print(f"\nScreenshots (960x600, headless chromium) in {args.screenshots.name}/: {', '.join(shots)}")
 
 
 if __name__ == "__main__":

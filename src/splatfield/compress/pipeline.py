@@ -64,8 +64,6 @@ DEFAULT_PSNR_SLOPE = 6.0  # dB per quality unit: each unit halves every step
 MIN_HEADROOM = 0.05  # below this, a lower quality is not worth another fine-tuning
 MAX_HEADROOM = 1.0
 MAX_FINETUNES = 4  # fine-tunings per compression: the searched quality, then up to three lower ones
-PRUNE_FINETUNE_STEP = 0.375  # after the quality ladder, the kept quality with more pruning (half an offset step)
-MAX_PRUNE_FINETUNES = 2  # ... at most this many such fine-tunings
 
 
 def _encode(q: codec.Quantized, analysis: codec.Analysis, extra: dict[str, Any]) -> tuple[bytes, dict[str, int]]:
@@ -279,28 +277,24 @@ def _finetuned(q, quality, prune_offset, steps, analysis, splats, cameras, fid, 
     measurements and the next lower quality tried; once one misses, the qualities between the lowest that met
     it and the highest that missed are bisected; at most MAX_FINETUNES fine-tunings in all. The lowest quality
     that meets the target is kept; without one, the scene fine-tuned at the searched quality is kept if it
-    measures better than not fine-tuning. Then the kept quality is fine-tuned again with its pruning offset
-    lowered by PRUNE_FINETUNE_STEP (more pruned) while that meets the target with a smaller file, at most
-    MAX_PRUNE_FINETUNES times: the quality ladder stops at MIN_HEADROOM with margin left, and on small tiles
-    fidelity is not monotone in the quality, so the margin is spent on the splats instead."""
+    measures better than not fine-tuning."""
     from .finetune import finetune, training_cameras
 
     t = time.perf_counter()
     stage("rendering fine-tuning targets")
     targets = render_all(splats, training_cameras(splats, cameras))
 
-    def tuned_at(qual: float, start: codec.Quantized | None = None, offset: float = prune_offset):
-        stage(f"fine-tuning at quality {qual:.2f}" + (f", pruning offset {offset:+g}" if start is not None else ""))
-        if start is None:
-            start = cache[qual] if qual in cache else codec.quantize(analysis, qual, prune_offset)
+    def tuned_at(qual: float):
+        stage(f"fine-tuning at quality {qual:.2f}")
+        start = cache[qual] if qual in cache else codec.quantize(analysis, qual, prune_offset)
         return finetune(start, steps, splats, cameras, targets)
 
-    def measured(tuned, qual: float, offset: float = prune_offset):
+    def measured(tuned, qual: float):
         imgs = render_all(codec.dequantize(tuned), fid.cameras)
         psnr = mean_psnr(imgs, fid.reference)
         lp = mean_lpips(imgs, fid.reference) if lpips_bound is not None else None
         ok = psnr >= target and (lp is None or lp <= lpips_bound)
-        fid.probes.append(Probe(qual, psnr, lp, ok, finetuned=True, prune_offset=offset, bytes=_size(tuned)))
+        fid.probes.append(Probe(qual, psnr, lp, ok, finetuned=True, prune_offset=prune_offset, bytes=_size(tuned)))
         return imgs, psnr, lp, ok
 
     try:
@@ -327,17 +321,6 @@ def _finetuned(q, quality, prune_offset, steps, analysis, splats, cameras, fid, 
             if missed is None:
                 tuned_probes = [p for p in fid.probes if p.finetuned]
                 headroom = _headroom(tuned_probes, lower, psnr, lp, target, lpips_bound)
-        offset = prune_offset
-        for _ in range(MAX_PRUNE_FINETUNES):
-            offset -= PRUNE_FINETUNE_STEP
-            pruned = codec.quantize(analysis, passed, offset)
-            if len(pruned) == len(kept[0]):  # nothing more pruned: this offset changes nothing
-                break
-            tuned = tuned_at(passed, pruned, offset)
-            imgs, psnr, lp, ok = measured(tuned, passed, offset)
-            if not ok or _size(tuned) >= _size(kept[0]):
-                break
-            kept = (tuned, passed, imgs)
         return kept
     finally:
         seconds["finetune"] = time.perf_counter() - t

@@ -15,6 +15,8 @@ content exports as a ``splatfield edit`` command line.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import shlex
 import threading
 import time
@@ -108,7 +110,8 @@ class Viewer:
         self._stopping = threading.Event()
         self._eye_sent: np.ndarray | None = None
         self._last_recolour = 0.0
-        self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        with contextlib.redirect_stdout(io.StringIO()):  # viser prints a banner even when not verbose
+            self.server = viser.ViserServer(host=host, port=port, verbose=False)
         self.server.scene.set_up_direction("-y")  # graphdeco's frame: y down
         self._hidden_labels: set[int] = set()
         self._contacts: tuple[np.ndarray, np.ndarray] | None = None  # splats collide() found touching, per scene
@@ -149,7 +152,8 @@ class Viewer:
         self._stopping.set()
         for c in list(self._clients.values()):
             c.event.set()
-        self.server.stop()
+        with contextlib.redirect_stdout(io.StringIO()):
+            self.server.stop()
 
     # ------------------------------------------------------------------ scene nodes
     def _build_scene(self) -> None:
@@ -276,7 +280,7 @@ class Viewer:
             lo, hi = self.selection_box(np.asarray(controls.position), np.asarray(size.value))
             inside = int(self.in_box(lo, hi).sum())
             count.content = f"{inside:,} of {len(self.scenes[0].splats):,} splats inside"
-            corners = ",".join(f"{v:.4g}" for v in (*lo, *hi))
+            corners = ",".join(f"{v:.6g}" for v in (*lo, *hi))
             src = self.scenes[0].path or "SCENE"
             stem = src.rsplit(".", 1)[0] if src != "SCENE" else "scene"
             command.value = shlex.join(["splatfield", "edit", src, f"{stem}.crop.ply", "--crop-box", corners])
@@ -389,6 +393,7 @@ class Viewer:
             return
         self._show_nodes(() if reference else (0, 1) if show == "A + B" else ("AB".index(show),))
         if not reference:
+            self._plain_background(self.server)  # for clients yet to connect
             for client in self.server.get_clients().values():
                 self._plain_background(client)
         for c in self._clients.values():
@@ -457,13 +462,18 @@ class Viewer:
                 client = self.server.get_clients().get(cid)
                 if client is None or state.camera is None or self._mode.value != "reference":
                     continue
-                client.scene.set_background_image(self.reference_image(state.camera), format="jpeg",
-                                                  jpeg_quality=JPEG_QUALITY)
+                try:
+                    frame = self.reference_image(state.camera)
+                except Exception as e:  # shown in the panel: the stream goes on with the next camera
+                    self._fps.content = f"reference frame failed: {type(e).__name__}: {e}"
+                    continue
+                client.scene.set_background_image(frame, format="jpeg", jpeg_quality=JPEG_QUALITY)
                 state.frames_sent += 1
                 frames += 1
             now = time.monotonic()
-            if now - started > 1.0:
-                self._fps.content = f"reference: {frames / (now - started):.1f} frames/s"
+            if now - started > 1.0:  # the rate while frames stream; an idle second leaves the last one shown
+                if frames:
+                    self._fps.content = f"reference: {frames / (now - started):.1f} frames/s"
                 started, frames = now, 0
 
 
