@@ -63,7 +63,10 @@ SCREEN_TOLERANCE = 0.2  # each pruning offset's quality is bracketed to this whi
 DEFAULT_PSNR_SLOPE = 6.0  # dB per quality unit: each unit halves every step
 MIN_HEADROOM = 0.05  # below this, a lower quality is not worth another fine-tuning
 MAX_HEADROOM = 1.0
-MAX_FINETUNES = 4  # fine-tunings per compression: the searched quality, then up to three lower ones
+# fine-tunings per compression: the searched quality, then up to five lower ones. 6 rather than 4: on the four
+# validation tiles the ladder had used all 4, and with 6 one of them (temple_tile) went 4.3% smaller while the
+# others stopped where they were (docs/compression/design_ladder.md)
+MAX_FINETUNES = 6
 
 
 def _encode(q: codec.Quantized, analysis: codec.Analysis, extra: dict[str, Any]) -> tuple[bytes, dict[str, int]]:
