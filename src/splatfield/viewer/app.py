@@ -9,8 +9,9 @@ with a panel of what the scene is, its orbit and given cameras as viewpoints, an
   depth or alpha) and streams it as the page's background; with two scenes also side by side, by a swipe line
   or as their difference.
 
-Overlays: per-splat labels (``extras["label"]``: colour by label, hide one) and a selection box whose
-content exports as a ``splatfield edit`` command line.
+Overlays: per-splat labels (``extras["label"]``: colour by label, hide one), a selection box whose content
+exports as a ``splatfield edit`` command line, a level-of-detail tree's cut at a tau slider, and with two scenes
+``collide``'s hulls and contacts.
 """
 
 from __future__ import annotations
