@@ -23,7 +23,7 @@ def export_html(splats: Splats, path: str | os.PathLike, background: tuple[float
     if len(splats) > MAX_EMBEDDED_SPLATS:
         raise ValueError(f"{len(splats):,} splats are too many for one HTML page (at most {MAX_EMBEDDED_SPLATS:,}); "
                          "decimate the scene first (splatfield edit IN OUT --decimate N)")
-    viewer = Viewer([ViewedScene(splats, name=name)], port=_free_port(), background=background)
+    viewer = Viewer([ViewedScene(splats, name=name)], port=0, background=background)  # any free port
     try:
         html = viewer.server.get_scene_serializer().as_html()
     finally:
@@ -33,10 +33,3 @@ def export_html(splats: Splats, path: str | os.PathLike, background: tuple[float
         f.write(data)
     return len(data)
 
-
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
