@@ -521,7 +521,7 @@ def test_ascii_truncated_and_malformed(tmp_path):
     write_custom(tmp_path / "a.ply", columns_of(s), fmt="ascii")
     data = (tmp_path / "a.ply").read_bytes()
     (tmp_path / "short.ply").write_bytes(data[: data.rindex(b"\n", 0, -1) + 1])
-    _expect_error(tmp_path / "short.ply", "truncated: the header promises 6 records")
+    _expect_error(tmp_path / "short.ply", "truncated: the header promises 6 records of the vertex element")
     (tmp_path / "word.ply").write_bytes(data[:-3] + b"xyz\n")
     _expect_error(tmp_path / "word.ply", "malformed ASCII vertex data")
     (tmp_path / "cols.ply").write_bytes(data[:-1] + b" 1.0\n")

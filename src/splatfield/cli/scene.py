@@ -71,22 +71,37 @@ def convert(
         "--spz-fractional-bits", min=0, max=23,
         help="Fraction bits of .spz positions (24-bit fixed point: steps of 2^-N within +-2^(23-N)); default 12, "
         "or fewer for scenes reaching beyond +-2048.")] = None,
+    chunk_size: Annotated[int, typer.Option(
+        "--chunk-size", help="Splats per chunk when both formats stream (memory grows with it).")] = 1 << 20,
 ) -> None:
     """Convert between splat formats (.ply, .compressed.ply, .spz, .splat, .sog or a SOG folder's meta.json).
 
-    The summary line describes what the output file holds (a .splat file, for one, keeps SH degree 0 only).
+    PLY, compressed PLY and SPZ convert among themselves a chunk of splats at a time, so scenes larger than
+    memory convert too; the other formats are read and written whole. The summary line describes what the
+    output file holds (a .splat file, for one, keeps SH degree 0 only).
 
     Example: [bold]splatfield convert scene.ply scene.spz --sh-degree 2[/bold]
     """
+    from ..io import detect_format
+    from ..io.streaming import convert as convert_file
+
     if sh_degree is not None and not 0 <= sh_degree <= 3:
         raise typer.BadParameter(f"--sh-degree must be 0..3, got {sh_degree}")
-    if _check_destination(dst) != "spz" and spz_fractional_bits is not None:
+    dst_format = _check_destination(dst)
+    if dst_format != "spz" and spz_fractional_bits is not None:
         raise typer.BadParameter(f"--spz-fractional-bits applies to .spz output, not {dst.name}")
-    splats = _load(src, spz_frame)
-    if sh_degree is not None:
-        splats = splats.with_sh_degree(sh_degree)
-    options = {} if spz_fractional_bits is None else {"fractional_bits": spz_fractional_bits}
-    console.print(f"wrote {dst}: {_save(splats, dst, spz_frame, **options)}")
+    if chunk_size < 256:
+        raise typer.BadParameter(f"--chunk-size must be at least 256, got {chunk_size}")
+    src_format = detect_format(src) if src.exists() else None
+    read_options = {"frame": spz_frame.value} if src_format == "spz" else {}
+    write_options = {"frame": spz_frame.value} if dst_format == "spz" else {}
+    if spz_fractional_bits is not None:
+        write_options["fractional_bits"] = spz_fractional_bits
+    with _progress() as progress:
+        task = progress.add_task("converting", total=None)
+        info = convert_file(src, dst, sh_degree, chunk_size, read_options, write_options,
+                            progress=lambda done, total: progress.update(task, completed=done, total=total))
+    console.print(f"wrote {dst}: {info}")
 
 
 @app.command()

@@ -9,7 +9,7 @@ from typing import Annotated
 
 import typer
 
-from ._app import CamerasOption, SpzFrame, SpzFrameOption, _check_destination, _load, _progress, _save, app, console
+from ._app import CamerasOption, SpzFrame, SpzFrameOption, _check_destination, _load, _progress, app, console
 
 vae_app = typer.Typer(help="Train and evaluate Gaussian-embedding models (SF-VAE and the parametric baseline).",
                       no_args_is_help=True)
@@ -45,14 +45,29 @@ def _codec(model: str | None, sh_degree: int, precision: Precision = Precision.a
     return vae.load(model or _default_model(sh_degree), precision=precision.value)
 
 
-def _with_progress(label: str, fn, *args):
+def _with_progress(label: str, fn, *args, **kwargs):
     with _progress() as progress:
         task = progress.add_task(label, total=None)
 
         def update(done: int, total: int) -> None:
             progress.update(task, completed=done, total=total)
 
-        return fn(*args, progress=update)
+        return fn(*args, progress=update, **kwargs)
+
+
+def _frame_options(path: Path, spz_frame: SpzFrame, reading: bool) -> dict:
+    from ..io import detect_format, output_format
+
+    fmt = (detect_format(path) if path.exists() else None) if reading else output_format(path)
+    return {"frame": spz_frame.value} if fmt == "spz" else {}
+
+
+def _scene_sh_degree(path: Path) -> int:
+    from ..io import file_info
+
+    if not path.exists():
+        raise FileNotFoundError(f"no such file: {path}")
+    return file_info(path).sh_degree
 
 
 @app.command()
@@ -63,14 +78,15 @@ def encode(
     spz_frame: SpzFrameOption = SpzFrame.rdf,
     precision: PrecisionOption = Precision.auto,
 ) -> None:
-    """Encode every Gaussian of a scene into a latent vector.
+    """Encode every Gaussian of a scene into a latent vector (PLY / SPZ scenes are read a chunk at a time).
 
     Example: [bold]splatfield encode scene.ply scene.latents.npz --model sfvae-sh0[/bold]
     """
-    splats = _load(src, spz_frame)
-    codec = _codec(model, splats.sh_degree, precision)
-    latents = _with_progress("encoding", codec.encode, splats)
-    latents.save(dst)
+    from ..vae.files import encode_file
+
+    codec = _codec(model, _scene_sh_degree(src), precision)
+    latents = _with_progress("encoding", encode_file, codec, src, dst, read_options=_frame_options(src, spz_frame,
+                                                                                                 True))
     console.print(f"wrote {dst}: {len(latents):,} latents of dimension {latents.z.shape[1]} ({codec.model_id})")
 
 
@@ -87,13 +103,15 @@ def decode(
     Example: [bold]splatfield decode scene.latents.npz decoded.ply[/bold]
     """
     from .. import vae
+    from ..vae.files import decode_file
 
     _check_destination(dst)
     latents = vae.Latents.load(src)
     name = model or latents.model_id.split("@")[0]
     codec = vae.load(name, precision=precision.value)
-    splats = _with_progress("decoding", codec.decode, latents)
-    console.print(f"wrote {dst}: {_save(splats, dst, spz_frame)}")
+    info = _with_progress("decoding", decode_file, codec, latents, dst,
+                          write_options=_frame_options(dst, spz_frame, False))
+    console.print(f"wrote {dst}: {info}")
 
 
 @app.command()
@@ -104,15 +122,18 @@ def reconstruct(
     spz_frame: SpzFrameOption = SpzFrame.rdf,
     precision: PrecisionOption = Precision.auto,
 ) -> None:
-    """Encode and decode a scene (the codec's round trip), chunked in bounded memory.
+    """Encode and decode a scene (the codec's round trip), a chunk at a time in bounded memory.
 
     Example: [bold]splatfield reconstruct scene.ply recon.ply && splatfield compare scene.ply recon.ply[/bold]
     """
+    from ..vae.files import reconstruct_file
+
     _check_destination(dst)
-    splats = _load(src, spz_frame)
-    codec = _codec(model, splats.sh_degree, precision)
-    out = _with_progress("reconstructing", codec.reconstruct, splats)
-    console.print(f"wrote {dst}: {_save(out, dst, spz_frame)} ({codec.model_id})")
+    codec = _codec(model, _scene_sh_degree(src), precision)
+    info = _with_progress("reconstructing", reconstruct_file, codec, src, dst,
+                          read_options=_frame_options(src, spz_frame, True),
+                          write_options=_frame_options(dst, spz_frame, False))
+    console.print(f"wrote {dst}: {info} ({codec.model_id})")
 
 
 def _parse_value(text: str):

@@ -7,7 +7,8 @@ import warnings
 
 import torch
 
-from ..errors import DataLossWarning
+from .._atomic import atomic_write
+from ..errors import DataLossWarning, SplatValidationError
 from ..splats import Splats
 
 
@@ -37,3 +38,69 @@ def warn_extras_dropped(splats: Splats, path: str | os.PathLike, format_name: st
         # stacklevel 3: the warning points at whoever called the writer, not at the writer
         warnings.warn(f"{os.fspath(path)}: {format_name} cannot store per-splat extras; dropped: "
                       f"{', '.join(splats.extras)}", DataLossWarning, stacklevel=3)
+
+
+class ChunkedWriter:
+    """What every streaming writer shares: an atomic target, a splat count given up front, append / close.
+
+    Subclasses write each checked chunk in :meth:`_write` and finish the file in :meth:`_finish`. The target
+    appears only when :meth:`close` finds exactly ``count`` splats written; an exception inside ``with`` (or
+    :meth:`abort`) leaves no file behind and an existing target untouched.
+    """
+
+    def __init__(self, path: str | os.PathLike, count: int, sh_degree: int | None = None) -> None:
+        if count < 0:
+            raise ValueError(f"count must be >= 0, got {count}")
+        self.path, self.count, self.sh_degree = os.fspath(path), count, sh_degree
+        self.written = 0
+        self._target = atomic_write(self.path)
+        self._file = self._target.__enter__()
+
+    def append(self, splats: Splats) -> None:
+        """Write the next chunk (any device or floating dtype; validated as the whole-file writer validates)."""
+        if self._file is None:
+            raise ValueError(f"{self.path}: the writer is closed")
+        s = checked_for_writing(splats, self.sh_degree)
+        if self.sh_degree is None:
+            self.sh_degree = s.sh_degree
+        if self.written + len(s) > self.count:
+            raise SplatValidationError(f"{self.path}: more than the {self.count} splats announced")
+        self._write(s)
+        self.written += len(s)
+
+    def close(self) -> None:
+        """Finish the file and move it into place; raises if not exactly ``count`` splats were written."""
+        if self._file is None:
+            return
+        try:
+            if self.written != self.count:
+                raise SplatValidationError(f"{self.path}: {self.written} splats written, {self.count} announced")
+            self._finish()
+        except BaseException as e:
+            self.abort(e)
+            raise
+        self._file = None
+        self._target.__exit__(None, None, None)
+
+    def abort(self, error: BaseException | None = None) -> None:
+        """Drop the unfinished file (the target is left as it was)."""
+        if self._file is None:
+            return
+        self._file = None
+        error = error or RuntimeError("aborted")
+        self._target.__exit__(type(error), error, error.__traceback__)
+
+    def _write(self, splats: Splats) -> None:
+        raise NotImplementedError
+
+    def _finish(self) -> None:
+        """Called once every splat is written, before the file moves into place."""
+
+    def __enter__(self) -> ChunkedWriter:
+        return self
+
+    def __exit__(self, kind, error, tb) -> None:
+        if kind is None:
+            self.close()
+        else:
+            self.abort(error)

@@ -28,6 +28,7 @@ differs from the input's; pass ``morton=False`` to keep the input order (larger 
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 
 import numpy as np
 import torch
@@ -39,7 +40,7 @@ from ..morton import morton_order
 from ..sh import C0, num_sh_coeffs
 from ..splats import Splats
 from ._plyheader import PlyHeader, read_header
-from ._writing import checked_for_writing, warn_extras_dropped
+from ._writing import ChunkedWriter, checked_for_writing, warn_extras_dropped
 
 CHUNK_SIZE = 256
 
@@ -111,6 +112,33 @@ def _element_records(data: bytes, header: PlyHeader, name: str, path: str) -> np
     return np.frombuffer(data, dtype=element.dtype, count=element.count, offset=offset)
 
 
+def _checked_header(path: str) -> PlyHeader:
+    header = read_header(path)
+    if header.format != "binary_little_endian":
+        raise SplatFormatError(f"{path}: compressed PLY must be binary_little_endian, not {header.format}")
+    _check_element(header, "chunk", path, _POSITION_BOUNDS + _SCALE_BOUNDS)
+    _check_element(header, "vertex", path, VERTEX_PROPERTIES)
+    return header
+
+
+def _check_chunk_count(num_chunks: int, n: int, path: str) -> None:
+    if num_chunks < -(-n // CHUNK_SIZE):
+        raise SplatFormatError(
+            f"{path}: {n} splats need {-(-n // CHUNK_SIZE)} chunks of {CHUNK_SIZE}, the file has {num_chunks}"
+        )
+
+
+def _check_sh_element(element, n: int, path: str) -> None:
+    rest = [p for p in element.property_names if p.startswith("f_rest_")]
+    if len(rest) not in _DEGREE_OF_REST_COUNT:
+        raise SplatFormatError(f"{path}: the 'sh' element has {len(rest)} f_rest properties, expected 9, 24 or 45")
+    if element.count != n:
+        raise SplatFormatError(f"{path}: the 'sh' element has {element.count} records for {n} splats")
+    missing = [f"f_rest_{i}" for i in range(len(rest)) if f"f_rest_{i}" not in rest]
+    if missing:
+        raise SplatFormatError(f"{path}: the 'sh' element lacks {', '.join(missing)}")
+
+
 def read(path: str | os.PathLike, device: str | torch.device = "cpu", dtype: torch.dtype = torch.float32) -> Splats:
     """Read a compressed PLY file.
 
@@ -123,20 +151,24 @@ def read(path: str | os.PathLike, device: str | torch.device = "cpu", dtype: tor
             the splat count, an ``sh`` element of the wrong size, or a truncated body.
     """
     path = os.fspath(path)
-    header = read_header(path)
-    if header.format != "binary_little_endian":
-        raise SplatFormatError(f"{path}: compressed PLY must be binary_little_endian, not {header.format}")
-    _check_element(header, "chunk", path, _POSITION_BOUNDS + _SCALE_BOUNDS)
-    _check_element(header, "vertex", path, VERTEX_PROPERTIES)
+    header = _checked_header(path)
     with open(path, "rb") as f:
         data = f.read()
     chunks = _element_records(data, header, "chunk", path)
     vertices = _element_records(data, header, "vertex", path)
+    _check_chunk_count(len(chunks), len(vertices), path)
+    sh = header.element("sh")
+    if sh is not None:
+        _check_sh_element(sh, len(vertices), path)
+    return _decode(chunks, vertices, _element_records(data, header, "sh", path) if sh is not None else None,
+                   device, dtype)
+
+
+def _decode(chunks: np.ndarray, vertices: np.ndarray, sh_records: np.ndarray | None,
+            device: str | torch.device, dtype: torch.dtype) -> Splats:
+    """Splats from chunk records, the vertex records they cover (from the first chunk's first splat) and the
+    matching ``sh`` records (or None)."""
     n = len(vertices)
-    if len(chunks) < -(-n // CHUNK_SIZE):
-        raise SplatFormatError(
-            f"{path}: {n} splats need {-(-n // CHUNK_SIZE)} chunks of {CHUNK_SIZE}, the file has {len(chunks)}"
-        )
 
     def bounds(names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
         b = np.stack([chunks[p].astype(np.float64) for p in names], axis=-1)[np.arange(n) // CHUNK_SIZE]
@@ -155,30 +187,20 @@ def read(path: str | os.PathLike, device: str | torch.device = "cpu", dtype: tor
         rgb = _lerp(*bounds(_COLOR_BOUNDS), rgb)
     opacity_logits = _alpha_to_logit(_unorm(color_words, 0, 8))
 
-    sh = _read_sh(data, header, n, path)
+    sh = _decode_sh(sh_records, n)
     sh[:, 0] = (rgb - 0.5) / C0
     return Splats.from_numpy(means=means, quats=quats, log_scales=log_scales, opacity_logits=opacity_logits, sh=sh,
                              device=device, dtype=dtype)
 
 
-def _read_sh(data: bytes, header: PlyHeader, n: int, path: str) -> np.ndarray:
-    """(N, K, 3) SH with the DC left zero, from the optional ``sh`` element."""
-    element = header.element("sh")
-    if element is None:
+def _decode_sh(records: np.ndarray | None, n: int) -> np.ndarray:
+    """(N, K, 3) SH with the DC left zero, from checked ``sh`` element records (None: degree 0)."""
+    if records is None:
         return np.zeros((n, 1, 3))
-    rest = [p for p in element.property_names if p.startswith("f_rest_")]
-    if len(rest) not in _DEGREE_OF_REST_COUNT:
-        raise SplatFormatError(f"{path}: the 'sh' element has {len(rest)} f_rest properties, expected 9, 24 or 45")
-    if element.count != n:
-        raise SplatFormatError(f"{path}: the 'sh' element has {element.count} records for {n} splats")
-    names = [f"f_rest_{i}" for i in range(len(rest))]
-    missing = [p for p in names if p not in rest]
-    if missing:
-        raise SplatFormatError(f"{path}: the 'sh' element lacks {', '.join(missing)}")
-    records = _element_records(data, header, "sh", path)
-    b = np.stack([records[p].astype(np.float64) for p in names], axis=-1)
+    num_rest = sum(p.startswith("f_rest_") for p in records.dtype.names)
+    b = np.stack([records[f"f_rest_{i}"].astype(np.float64) for i in range(num_rest)], axis=-1)
     unit = np.where(b == 0, 0.0, np.where(b == 255, 1.0, (b + 0.5) / 256))
-    per_channel = len(rest) // 3
+    per_channel = num_rest // 3
     sh = np.zeros((n, per_channel + 1, 3))
     # channel-major in the file: all red coefficients, then green, then blue
     sh[:, 1:] = ((unit - 0.5) * 8).reshape(n, 3, per_channel).transpose(0, 2, 1)
@@ -239,22 +261,8 @@ def _header_text(num_splats: int, num_rest: int) -> bytes:
     return ("\n".join(lines) + "\nend_header\n").encode("ascii")
 
 
-def write(splats: Splats, path: str | os.PathLike, morton: bool = True) -> None:
-    """Write ``splats`` as a compressed PLY file (atomically), packed exactly as splat-transform packs them.
-
-    Args:
-        splats: the splats; values are taken as float32, as splat-transform holds them.
-        path: the target file.
-        morton: sort the splats into Morton order first (the default, as splat-transform does; the file's
-            order then differs from ``splats``). With False the input order is kept, at the cost of larger
-            chunk boxes and so coarser positions.
-
-    Raises:
-        SplatValidationError: the splats hold NaN, Inf outside opacity, or zero-length quaternions
-            (checked before anything is written).
-    """
-    s = checked_for_writing(splats)
-    warn_extras_dropped(s, path, "compressed PLY")
+def _pack(s: Splats, morton: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Chunk records (C, 18) float32, vertex words (N, 4) uint32 and SH bytes (N, R) of checked splats."""
     arrays = {k: v.astype(np.float64) for k, v in s.numpy().items()}
     n = len(s)
     order = morton_order(arrays["means"]) if morton else np.arange(n)
@@ -293,16 +301,108 @@ def write(splats: Splats, path: str | os.PathLike, morton: bool = True) -> None:
         [pos_lo, pos_hi, scale_lo, scale_hi, color_lo, color_hi], axis=-1
     ).reshape(num_chunks, len(CHUNK_PROPERTIES))
 
-    degree = s.sh_degree
-    per_channel = num_sh_coeffs(degree) - 1
+    per_channel = num_sh_coeffs(s.sh_degree) - 1
     sh_rest = arrays["sh"][order, 1:].transpose(0, 2, 1).reshape(n, 3 * per_channel)
     sh_bytes = np.clip(np.trunc((sh_rest / 8 + 0.5) * 256), 0, 255).astype(np.uint8)
+    return chunk_data.astype("<f4"), vertex.astype("<u4"), sh_bytes
 
+
+def write(splats: Splats, path: str | os.PathLike, morton: bool = True) -> None:
+    """Write ``splats`` as a compressed PLY file (atomically), packed exactly as splat-transform packs them.
+
+    Args:
+        splats: the splats; values are taken as float32, as splat-transform holds them.
+        path: the target file.
+        morton: sort the splats into Morton order first (the default, as splat-transform does; the file's
+            order then differs from ``splats``). With False the input order is kept, at the cost of larger
+            chunk boxes and so coarser positions.
+
+    Raises:
+        SplatValidationError: the splats hold NaN, Inf outside opacity, or zero-length quaternions
+            (checked before anything is written).
+    """
+    s = checked_for_writing(splats)
+    warn_extras_dropped(s, path, "compressed PLY")
+    chunk_data, vertex, sh_bytes = _pack(s, morton)
     with atomic_write(path) as f:
-        f.write(_header_text(n, 3 * per_channel))
-        f.write(chunk_data.astype("<f4").tobytes())
-        f.write(vertex.astype("<u4").tobytes())
+        f.write(_header_text(len(s), sh_bytes.shape[1]))
+        f.write(chunk_data.tobytes())
+        f.write(vertex.tobytes())
         f.write(sh_bytes.tobytes())
 
 
-__all__ = ["CHUNK_SIZE", "read", "write"]
+class ChunkWriter(ChunkedWriter):
+    """Write a compressed PLY file a chunk of splats at a time (the streaming twin of :func:`write`).
+
+    The file's three elements (chunk bounds, vertex words, SH bytes) have sizes fixed by the count and SH
+    degree, so each appended chunk is written straight into its place in all three. Every chunk but the last
+    must hold a multiple of 256 splats. With ``morton`` (the default) each appended chunk is sorted into
+    Morton order on its own: appending the whole scene at once gives :func:`write`'s file, and smaller chunks
+    of a spatially shuffled scene give larger boxes (coarser positions) than one global sort.
+    """
+
+    def __init__(self, path: str | os.PathLike, count: int, sh_degree: int, morton: bool = True) -> None:
+        if not 0 <= sh_degree <= 3:
+            raise ValueError(f"SH degree must be 0..3, got {sh_degree}")
+        super().__init__(path, count, sh_degree)
+        self.morton = morton
+        num_rest = 3 * (num_sh_coeffs(sh_degree) - 1)
+        header = _header_text(count, num_rest)
+        self._file.write(header)
+        chunks_at = len(header)
+        vertices_at = chunks_at + -(-count // CHUNK_SIZE) * len(CHUNK_PROPERTIES) * 4
+        self._offsets = [chunks_at, vertices_at, vertices_at + count * len(VERTEX_PROPERTIES) * 4]
+        self._file.truncate(self._offsets[2] + count * num_rest)
+
+    def _write(self, s: Splats) -> None:
+        if self.written % CHUNK_SIZE:
+            raise ValueError(f"{self.path}: only the last chunk may hold a number of splats that is not a "
+                             f"multiple of {CHUNK_SIZE}")
+        if self.written == 0:
+            warn_extras_dropped(s, self.path, "compressed PLY")
+        for i, part in enumerate(_pack(s, self.morton)):
+            data = part.tobytes()
+            self._file.seek(self._offsets[i])
+            self._file.write(data)
+            self._offsets[i] += len(data)
+
+
+def iter_chunks(path: str | os.PathLike, n: int = 1 << 20, device: str | torch.device = "cpu",
+                dtype: torch.dtype = torch.float32) -> Iterator[Splats]:
+    """Read a compressed PLY file about ``n`` splats at a time (``n`` rounded up to whole 256-splat chunks),
+    in file order: each chunk is the matching rows of :func:`read`'s result.
+
+    Raises:
+        SplatFormatError: as :func:`read`, raised before the first chunk.
+    """
+    if n < 1:
+        raise ValueError(f"chunk size must be >= 1, got {n}")
+    path = os.fspath(path)
+    header = _checked_header(path)
+    rows = -(-n // CHUNK_SIZE) * CHUNK_SIZE
+    vertex = header.element("vertex")
+    count = vertex.count
+    sh = header.element("sh")
+    with open(path, "rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        for name in ("chunk", "vertex", "sh"):
+            element = header.element(name)
+            if element is not None and header.data_offset(name) + element.count * element.itemsize > size:
+                raise SplatFormatError(f"{path}: truncated: the {name!r} element runs past the end of the file")
+        _check_chunk_count(header.element("chunk").count, count, path)
+        if sh is not None:
+            _check_sh_element(sh, count, path)
+
+        def records(name: str, start: int, m: int) -> np.ndarray:
+            element = header.element(name)
+            f.seek(header.data_offset(name) + start * element.itemsize)
+            return np.frombuffer(f.read(m * element.itemsize), dtype=element.dtype, count=m)
+
+        for start in range(0, count, rows):
+            m = min(rows, count - start)
+            chunks = records("chunk", start // CHUNK_SIZE, -(-m // CHUNK_SIZE))
+            yield _decode(chunks, records("vertex", start, m), records("sh", start, m) if sh is not None else None,
+                          device, dtype)
+
+
+__all__ = ["CHUNK_SIZE", "ChunkWriter", "iter_chunks", "read", "write"]

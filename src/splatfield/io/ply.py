@@ -21,10 +21,11 @@ name_{k-1}`` (trailing dimensions flattened in row-major order) and reads back a
 
 from __future__ import annotations
 
+import itertools
 import os
 import threading
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 
 import numba
@@ -37,7 +38,7 @@ from ..errors import SplatFormatError, SplatValidationError
 from ..sh import num_sh_coeffs
 from ..splats import Splats, is_extras_name
 from ._plyheader import PlyElement, PlyHeader, read_header
-from ._writing import checked_for_writing
+from ._writing import ChunkedWriter, checked_for_writing
 
 _REQUIRED = (
     "x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity",
@@ -171,29 +172,43 @@ def _table_maker(vertex: PlyElement):
     return as_table
 
 
-def _read_ascii(f, header: PlyHeader, vertex: PlyElement, path: str) -> np.ndarray:
-    """(N, P) float64 table of the vertex records of an ASCII body (one record per line)."""
+def _records_before(header: PlyHeader, vertex: PlyElement) -> int:
     before = 0
     for e in header.elements:
         if e is vertex:
             break
         before += e.count
-    lines = f.read().decode("latin-1").splitlines()
-    if len(lines) < before + vertex.count:
-        raise SplatFormatError(
-            f"{path}: truncated: the header promises {before + vertex.count} records before the end of the vertex "
-            f"element but the body has {len(lines)} lines"
-        )
+    return before
+
+
+def _ascii_table(lines: list[str], count: int, vertex: PlyElement, path: str) -> np.ndarray:
+    """(count, P) float64 table of ASCII vertex records, one per line."""
     n_props = len(vertex.properties)
-    if vertex.count == 0:
+    if len(lines) < count:
+        raise SplatFormatError(f"{path}: truncated: the header promises {vertex.count} records of the vertex "
+                               "element but the body ends early")
+    if count == 0:
         return np.empty((0, n_props))
     try:
-        table = np.loadtxt(lines[before : before + vertex.count], dtype=np.float64, comments=None, ndmin=2)
+        table = np.loadtxt(lines, dtype=np.float64, comments=None, ndmin=2)
     except ValueError as e:
         raise SplatFormatError(f"{path}: malformed ASCII vertex data: {e}") from None
-    if table.shape != (vertex.count, n_props):
+    if table.shape != (count, n_props):
         raise SplatFormatError(f"{path}: ASCII vertex records have {table.shape[1]} values, expected {n_props}")
     return table
+
+
+def _read_ascii(f, header: PlyHeader, vertex: PlyElement, path: str) -> np.ndarray:
+    """(N, P) float64 table of the vertex records of an ASCII body (one record per line)."""
+    before = _records_before(header, vertex)
+    lines = f.read().decode("latin-1").splitlines()
+    return _ascii_table(lines[before : before + vertex.count], vertex.count, vertex, path)
+
+
+def _ascii_vertex_lines(f, header: PlyHeader, vertex: PlyElement) -> Iterator[str]:
+    """The lines of an ASCII body's vertex records, read lazily (the earlier elements' lines skipped)."""
+    lines = (line.decode("latin-1") for line in f)
+    return itertools.islice(lines, _records_before(header, vertex), None)
 
 
 def _open_vertex(f, path: str) -> tuple[PlyHeader, PlyElement, int]:
@@ -374,6 +389,48 @@ def _extras_properties(splats: Splats) -> dict[str, np.ndarray]:
     return props
 
 
+def _header_bytes(n: int, names: list[str], extras: dict[str, np.dtype]) -> bytes:
+    return "".join(
+        ["ply\n", "format binary_little_endian 1.0\n", f"element vertex {n}\n"]
+        + [f"property float {name}\n" for name in names]
+        + [f"property {_PLY_TYPE[dtype.str[1:]]} {name}\n" for name, dtype in extras.items()]
+        + ["end_header\n"]
+    ).encode("ascii")
+
+
+def _record_blocks(s: Splats, extras: dict[str, np.ndarray]) -> Iterator[bytes]:
+    """The binary vertex records of checked splats ``s`` in graphdeco's layout, in blocks of about 1 MB."""
+    names = property_names(s.sh_degree)
+    n = len(s)
+    means, quats, log_scales = s.means.numpy(), s.quats.numpy(), s.log_scales.numpy()
+    opacity, sh = s.opacity_logits.numpy(), s.sh.numpy()
+    per_channel = sh.shape[1] - 1
+    rest = 9 + 3 * per_channel
+    # The record: the layout's floats as one sub-array (filled from ``buf`` in one assignment), then the
+    # extras; the sub-array's name has a space, so no extras property can take it.
+    record = np.dtype([("splat layout", "<f4", (len(names),))] + [(name, v.dtype) for name, v in extras.items()])
+    rows = max(1, _BLOCK_BYTES // record.itemsize)
+    buf = np.zeros((min(rows, max(n, 1)), len(names)), dtype="<f4")  # normals stay zero
+    for start in range(0, n, rows):
+        stop = min(start + rows, n)
+        b = buf[: stop - start]
+        b[:, 0:3] = means[start:stop]
+        b[:, 6:9] = sh[start:stop, 0]
+        for c in range(3):
+            b[:, 9 + c * per_channel : 9 + (c + 1) * per_channel] = sh[start:stop, 1:, c]
+        b[:, rest] = opacity[start:stop]
+        b[:, rest + 1 : rest + 4] = log_scales[start:stop]
+        b[:, rest + 4 : rest + 8] = quats[start:stop]
+        if not extras:
+            yield b.tobytes()
+            continue
+        rec = np.empty(stop - start, dtype=record)
+        rec["splat layout"] = b
+        for name, v in extras.items():
+            rec[name] = v[start:stop]
+        yield rec.tobytes()
+
+
 def write(splats: Splats, path: str | os.PathLike, sh_degree: int | None = None) -> None:
     """Write ``splats`` in graphdeco-inria's PLY layout (float32, binary little-endian), atomically.
 
@@ -391,45 +448,105 @@ def write(splats: Splats, path: str | os.PathLike, sh_degree: int | None = None)
             property name that the layout or another column takes); checked before anything is written.
     """
     s = checked_for_writing(splats, sh_degree)
-    names = property_names(s.sh_degree)
-    n = len(s)
     extras = _extras_properties(s)
-    header = "".join(
-        ["ply\n", "format binary_little_endian 1.0\n", f"element vertex {n}\n"]
-        + [f"property float {name}\n" for name in names]
-        + [f"property {_PLY_TYPE[v.dtype.str[1:]]} {name}\n" for name, v in extras.items()]
-        + ["end_header\n"]
-    ).encode("ascii")
-
-    means, quats, log_scales = s.means.numpy(), s.quats.numpy(), s.log_scales.numpy()
-    opacity, sh = s.opacity_logits.numpy(), s.sh.numpy()
-    per_channel = sh.shape[1] - 1
-    rest = 9 + 3 * per_channel
-    # The record: the layout's floats as one sub-array (filled from ``buf`` in one assignment), then the
-    # extras; the sub-array's name has a space, so no extras property can take it.
-    record = np.dtype([("splat layout", "<f4", (len(names),))] + [(name, v.dtype) for name, v in extras.items()])
-    rows = max(1, _BLOCK_BYTES // record.itemsize)
-    buf = np.zeros((min(rows, max(n, 1)), len(names)), dtype="<f4")  # normals stay zero
+    header = _header_bytes(len(s), property_names(s.sh_degree), {k: v.dtype for k, v in extras.items()})
     with atomic_write(path) as f:
         f.write(header)
-        for start in range(0, n, rows):
-            stop = min(start + rows, n)
-            b = buf[: stop - start]
-            b[:, 0:3] = means[start:stop]
-            b[:, 6:9] = sh[start:stop, 0]
-            for c in range(3):
-                b[:, 9 + c * per_channel : 9 + (c + 1) * per_channel] = sh[start:stop, 1:, c]
-            b[:, rest] = opacity[start:stop]
-            b[:, rest + 1 : rest + 4] = log_scales[start:stop]
-            b[:, rest + 4 : rest + 8] = quats[start:stop]
-            if not extras:
-                f.write(b)
-                continue
-            rec = np.empty(stop - start, dtype=record)
-            rec["splat layout"] = b
-            for name, v in extras.items():
-                rec[name] = v[start:stop]
-            f.write(rec.tobytes())
+        for block in _record_blocks(s, extras):
+            f.write(block)
+
+
+class ChunkWriter(ChunkedWriter):
+    """Write a PLY file a chunk of splats at a time, in bounded memory (the streaming twin of :func:`write`).
+
+    The file is the one :func:`write` makes of the concatenated chunks, byte for byte. The header needs the
+    splat count, so it is given up front; the SH degree (unless given) and the extras columns (names and
+    types) come from the first chunk, and every later chunk must match them. The target appears only when
+    :meth:`close` finds exactly ``count`` splats written; an exception inside ``with`` leaves no file behind.
+
+    Example::
+
+        with ChunkWriter("out.ply", count) as out:
+            for chunk in iter_chunks("in.ply", 1 << 20):
+                out.append(chunk)
+    """
+
+    _extras_layout: tuple[tuple[str, str], ...] | None = None
+
+    def _write(self, s: Splats) -> None:
+        extras = _extras_properties(s)
+        layout = tuple((k, v.dtype.str) for k, v in extras.items())
+        if self._extras_layout is None:
+            self._extras_layout = layout
+            self._file.write(_header_bytes(self.count, property_names(s.sh_degree),
+                                           {k: v.dtype for k, v in extras.items()}))
+        elif layout != self._extras_layout:
+            raise SplatValidationError(f"{self.path}: a chunk with extras {[k for k, _ in layout]} after chunks "
+                                       f"with extras {[k for k, _ in self._extras_layout]}")
+        for block in _record_blocks(s, extras):
+            self._file.write(block)
+
+    def _finish(self) -> None:
+        if self._extras_layout is None:  # no chunk at all (count 0)
+            self._file.write(_header_bytes(0, property_names(self.sh_degree or 0), {}))
+
+
+def iter_chunks(path: str | os.PathLike, n: int = 1 << 20, device: str | torch.device = "cpu",
+                dtype: torch.dtype = torch.float32) -> Iterator[Splats]:
+    """Read a PLY file ``n`` splats at a time, in file order, holding one chunk in memory.
+
+    Each chunk is what ``read(path)[i : i + n]`` would be (same values, same extras columns), checked as
+    :func:`read` checks the whole file; the header and the file size are checked before the first chunk.
+
+    Raises:
+        SplatFormatError: as :func:`read`, raised at the chunk where a problem shows.
+    """
+    if n < 1:
+        raise ValueError(f"chunk size must be >= 1, got {n}")
+    path = os.fspath(path)
+    with open(path, "rb") as f:
+        header, vertex, offset = _open_vertex(f, path)
+        degree, columns, extra_names, dropped = _source_columns(vertex, path)
+        if dropped:
+            warnings.warn(f"{path}: vertex properties {', '.join(dropped)} dropped: not usable as Splats.extras "
+                          "names (identifiers other than the Splats fields)", stacklevel=2)
+        k = num_sh_coeffs(degree)
+        kinds = {p.name: p.dtype.newbyteorder("=") for p in vertex.properties if p.name in extra_names}
+        if header.is_binary:
+            as_table = _table_maker(vertex)
+            buffer = np.empty(min(n, max(vertex.count, 1)) * vertex.itemsize, np.uint8)
+        else:
+            lines = _ascii_vertex_lines(f, header, vertex)
+        for start in range(0, vertex.count, n):
+            m = min(n, vertex.count - start)
+            extras: dict[str, np.ndarray] = {}
+            if header.is_binary:
+                block = buffer[: m * vertex.itemsize]
+                f.seek(offset + start * vertex.itemsize)
+                if f.readinto(block) != len(block):
+                    raise SplatFormatError(f"{path}: truncated while reading vertex {start}")
+                records = block.view(vertex.dtype)
+                extras = {name: records[name].astype(kind) for name, kind in kinds.items()}
+                table = as_table(block, m)
+            else:
+                table = _ascii_table(list(itertools.islice(lines, m)), m, vertex, path)
+                extras = {name: table[:, vertex.property_names.index(name)].astype(kind)
+                          for name, kind in kinds.items()}
+                with np.errstate(over="ignore"):
+                    table = table.astype(np.float32)
+            tensors = {"means": torch.empty(m, 3), "quats": torch.empty(m, 4), "log_scales": torch.empty(m, 3),
+                       "opacity_logits": torch.empty(m), "sh": torch.empty(m, k, 3)}
+            outputs = [t.numpy() for t in tensors.values()]
+            outputs[-1] = outputs[-1].reshape(m, 3 * k)
+            invalid = _scatter(table, 0, columns[0], columns[1], columns[2], int(columns[3][0]), columns[4], *outputs)
+            chunk = Splats(**tensors, extras={name: torch.from_numpy(v) for name, v in extras.items()})
+            if invalid:
+                try:
+                    chunk.validate()
+                except SplatValidationError as e:
+                    raise SplatFormatError(f"{path}: splats {start}..{start + m - 1}: {e}") from None
+            yield chunk if (torch.device(device), dtype) == (torch.device("cpu"), torch.float32) \
+                else chunk.to(device, dtype)
 
 
 def read_extra(path: str | os.PathLike, names: Sequence[str] | None = None) -> dict[str, np.ndarray]:
@@ -466,4 +583,4 @@ def read_extra(path: str | os.PathLike, names: Sequence[str] | None = None) -> d
         return {p: table[:, index[p]].astype(kinds[p].newbyteorder("=")) for p in wanted}
 
 
-__all__ = ["property_names", "read", "read_extra", "write"]
+__all__ = ["ChunkWriter", "iter_chunks", "property_names", "read", "read_extra", "write"]

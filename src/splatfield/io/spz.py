@@ -36,7 +36,9 @@ from __future__ import annotations
 import gzip
 import io
 import os
+import shutil
 import struct
+import tempfile
 import warnings
 import zlib
 from collections.abc import Iterator
@@ -51,7 +53,7 @@ from ..errors import DataLossWarning, FormatRangeError, SplatFormatError
 from ..geometry import from_smallest_three, smallest_three
 from ..sh import num_sh_coeffs
 from ..splats import Splats
-from ._writing import checked_for_writing, warn_extras_dropped
+from ._writing import ChunkedWriter, checked_for_writing, warn_extras_dropped
 
 MAGIC = 0x5053474E  # b"NGSP" little-endian
 LATEST_VERSION = 4
@@ -337,16 +339,22 @@ def read(
         header, streams = _read_v4(data, path)
     else:
         raise SplatFormatError(f"{path}: not an SPZ file: it starts with {data[:8]!r}, not gzip or 'NGSP'")
-    version, n, degree, fractional_bits, _ = header
-    positions, alphas, colors, scales, rotations, sh_raw = streams
+    return _decode_streams(streams, header, frame, path, device, dtype)
 
+
+def _decode_streams(streams: list[bytes], header: SpzHeader, frame: str, path: str, device: str | torch.device,
+                    dtype: torch.dtype) -> Splats:
+    """Splats from the six streams' bytes of some number of splats (all of them, or a chunk)."""
+    version, degree, fractional_bits = header.version, header.sh_degree, header.fractional_bits
+    positions, alphas, colors, scales, rotations, sh_raw = streams
+    n = len(alphas)
     means = _decode_positions(positions, n, version, fractional_bits)
     opacity_logits = _alpha_to_logit(np.frombuffer(alphas, dtype=np.uint8) / 255.0)
     log_scales = np.frombuffer(scales, dtype=np.uint8).reshape(n, 3) / 16.0 - 10.0
     quats = _decode_rotations(rotations, n, version)
     file_dim = _file_sh_dim(degree)
     if degree > 3:
-        warnings.warn(f"{path}: SH degree {degree} read up to degree 3", DataLossWarning, stacklevel=2)
+        warnings.warn(f"{path}: SH degree {degree} read up to degree 3", DataLossWarning, stacklevel=3)
     sh = np.zeros((n, num_sh_coeffs(min(degree, 3)), 3))
     sh[:, 0] = (np.frombuffer(colors, dtype=np.uint8).reshape(n, 3) / 255.0 - 0.5) / COLOR_SCALE
     stored = (np.frombuffer(sh_raw, dtype=np.uint8).reshape(n, file_dim, 3) - 128.0) / 128.0
@@ -425,6 +433,45 @@ def _quantize_sh(x: np.ndarray, bits: int) -> np.ndarray:
     return np.clip(q, 0, 255).astype(np.uint8)
 
 
+def _check_write_options(frame: str, version: int, fractional_bits: int | None, sh1_bits: int,
+                         sh_rest_bits: int) -> None:
+    _check_frame(frame)
+    if version not in (2, 3, 4):
+        raise ValueError(f"SPZ version {version} cannot be written; use 2, 3 or 4")
+    if fractional_bits is not None and not 0 <= fractional_bits <= _MAX_FRACTIONAL_BITS:
+        raise ValueError(f"fractional_bits must be in 0..{_MAX_FRACTIONAL_BITS}, got {fractional_bits}")
+    if not (1 <= sh1_bits <= 8 and 1 <= sh_rest_bits <= 8):
+        raise ValueError(f"SH bits must be in 1..8, got sh1_bits={sh1_bits}, sh_rest_bits={sh_rest_bits}")
+
+
+def _encode_streams(arrays: dict[str, np.ndarray], version: int, fractional_bits: int, sh1_bits: int,
+                    sh_rest_bits: int) -> list[bytes]:
+    """The six streams' bytes (positions, alphas, colours, scales, rotations, SH) of float64 arrays already in
+    the file's frame."""
+    means, quats, sh = arrays["means"], arrays["quats"], arrays["sh"]
+    with np.errstate(over="ignore"):
+        alpha = 1.0 / (1.0 + np.exp(-arrays["opacity_logits"]))
+    rest = sh[:, 1:]
+    sh_bytes = np.concatenate(
+        [_quantize_sh(rest[:, :3], sh1_bits), _quantize_sh(rest[:, 3:], sh_rest_bits)], axis=1
+    )
+    return [
+        _encode_positions(means, fractional_bits),
+        _to_uint8(alpha * 255.0).tobytes(),
+        _to_uint8(sh[:, 0] * (COLOR_SCALE * 255.0) + 127.5).tobytes(),
+        _to_uint8((arrays["log_scales"] + 10.0) * 16.0).tobytes(),
+        _encode_rotations(quats, version),
+        sh_bytes.tobytes(),
+    ]
+
+
+def _file_arrays(s: Splats, frame: str) -> dict[str, np.ndarray]:
+    arrays = {k: v.astype(np.float64) for k, v in s.numpy().items()}
+    if frame == "rdf":
+        arrays["means"], arrays["quats"], arrays["sh"] = flip_frame(arrays["means"], arrays["quats"], arrays["sh"])
+    return arrays
+
+
 def write(
     splats: Splats,
     path: str | os.PathLike,
@@ -459,36 +506,13 @@ def write(
         FormatRangeError: positions beyond the fixed-point range of ``fractional_bits`` (or, if None, of 0).
         ValueError: a bad option.
     """
-    _check_frame(frame)
-    if version not in (2, 3, 4):
-        raise ValueError(f"SPZ version {version} cannot be written; use 2, 3 or 4")
-    if fractional_bits is not None and not 0 <= fractional_bits <= _MAX_FRACTIONAL_BITS:
-        raise ValueError(f"fractional_bits must be in 0..{_MAX_FRACTIONAL_BITS}, got {fractional_bits}")
-    if not (1 <= sh1_bits <= 8 and 1 <= sh_rest_bits <= 8):
-        raise ValueError(f"SH bits must be in 1..8, got sh1_bits={sh1_bits}, sh_rest_bits={sh_rest_bits}")
+    _check_write_options(frame, version, fractional_bits, sh1_bits, sh_rest_bits)
     s = checked_for_writing(splats)
     warn_extras_dropped(s, path, "SPZ")
-    arrays = {k: v.astype(np.float64) for k, v in s.numpy().items()}
-    means, quats, sh = arrays["means"], arrays["quats"], arrays["sh"]
-    if frame == "rdf":
-        means, quats, sh = flip_frame(means, quats, sh)
+    arrays = _file_arrays(s, frame)
     n, degree = len(s), s.sh_degree
-    fractional_bits = _fractional_bits(means, fractional_bits)
-
-    with np.errstate(over="ignore"):
-        alpha = 1.0 / (1.0 + np.exp(-arrays["opacity_logits"]))
-    rest = sh[:, 1:]
-    sh_bytes = np.concatenate(
-        [_quantize_sh(rest[:, :3], sh1_bits), _quantize_sh(rest[:, 3:], sh_rest_bits)], axis=1
-    )
-    streams = [
-        _encode_positions(means, fractional_bits),
-        _to_uint8(alpha * 255.0).tobytes(),
-        _to_uint8(sh[:, 0] * (COLOR_SCALE * 255.0) + 127.5).tobytes(),
-        _to_uint8((arrays["log_scales"] + 10.0) * 16.0).tobytes(),
-        _encode_rotations(quats, version),
-        sh_bytes.tobytes(),
-    ]
+    fractional_bits = _fractional_bits(arrays["means"], fractional_bits)
+    streams = _encode_streams(arrays, version, fractional_bits, sh1_bits, sh_rest_bits)
     flags = FLAG_ANTIALIASED if antialiased else 0
     if version == 4:
         compressor = zstandard.ZstdCompressor(level=_ZSTD_LEVEL)
@@ -504,5 +528,160 @@ def write(
         f.write(payload)
 
 
-__all__ = ["DEFAULT_FRACTIONAL_BITS", "FRAMES", "SH_FLIP_SIGNS", "SpzHeader", "flip_frame", "read", "read_header",
-           "write"]
+class ChunkWriter(ChunkedWriter):
+    """Write an SPZ file a chunk of splats at a time (the streaming twin of :func:`write`, same options).
+
+    SPZ stores each attribute of every splat as one stream, so the chunks' stream bytes gather in temporary
+    files beside the target (about 20 bytes per splat at SH 3) and are compressed into it at :meth:`close`.
+    The position precision must hold for every chunk: with ``fractional_bits=None`` the writer takes
+    ``largest_coordinate`` (the scene's largest |coordinate|, which a caller streaming a file learns in a
+    first pass) to choose it as :func:`write` would; a chunk beyond the range raises FormatRangeError.
+    The file decodes to the same splats as :func:`write`'s; its compressed bytes may differ.
+    """
+
+    def __init__(self, path: str | os.PathLike, count: int, sh_degree: int, frame: str = "rdf",
+                 version: int = LATEST_VERSION, fractional_bits: int | None = None, antialiased: bool = False,
+                 sh1_bits: int = 5, sh_rest_bits: int = 4, largest_coordinate: float = 0.0) -> None:
+        _check_write_options(frame, version, fractional_bits, sh1_bits, sh_rest_bits)
+        if not 0 <= sh_degree <= 3:
+            raise ValueError(f"SH degree must be 0..3, got {sh_degree}")
+        if fractional_bits is None:
+            fractional_bits = _fractional_bits(np.array([largest_coordinate]), None)
+        super().__init__(path, count, sh_degree)
+        self.frame, self.version, self.fractional_bits = frame, version, fractional_bits
+        self.flags = FLAG_ANTIALIASED if antialiased else 0
+        self._bits = (sh1_bits, sh_rest_bits)
+        folder = os.path.dirname(self.path) or "."
+        self._streams = [tempfile.TemporaryFile(dir=folder) for _ in range(6)]
+
+    def _write(self, s: Splats) -> None:
+        if self.written == 0:
+            warn_extras_dropped(s, self.path, "SPZ")
+        arrays = _file_arrays(s, self.frame)
+        _fractional_bits(arrays["means"], self.fractional_bits)  # raises for a chunk beyond the range
+        for stream, data in zip(self._streams, _encode_streams(arrays, self.version, self.fractional_bits,
+                                                               *self._bits), strict=True):
+            stream.write(data)
+
+    def _finish(self) -> None:
+        f, n = self._file, self.count
+        for stream in self._streams:
+            stream.seek(0)
+        if self.version == 4:
+            present = [(stream, size) for stream, size in zip(self._streams, _stream_sizes(
+                n, self.version, self.sh_degree), strict=True) if size]
+            compressed = []
+            for stream, size in present:
+                packed = tempfile.TemporaryFile(dir=os.path.dirname(self.path) or ".")
+                zstandard.ZstdCompressor(level=_ZSTD_LEVEL).copy_stream(stream, packed, size=size)
+                compressed.append(packed)
+            f.write(_V4_HEADER.pack(MAGIC, self.version, n, self.sh_degree, self.fractional_bits, self.flags,
+                                    len(present), _V4_HEADER.size))
+            for packed, (_, size) in zip(compressed, present, strict=True):
+                f.write(_TOC_ENTRY.pack(packed.tell(), size))
+            for packed in compressed:
+                packed.seek(0)
+                shutil.copyfileobj(packed, f, _PIECE)
+                packed.close()
+        else:
+            with gzip.GzipFile(fileobj=f, mode="wb", mtime=0) as body:
+                body.write(_LEGACY_HEADER.pack(MAGIC, self.version, n, self.sh_degree, self.fractional_bits,
+                                               self.flags, 0))
+                for stream in self._streams:
+                    shutil.copyfileobj(stream, body, _PIECE)
+        self._close_streams()
+
+    def abort(self, error: BaseException | None = None) -> None:
+        self._close_streams()
+        super().abort(error)
+
+    def _close_streams(self) -> None:
+        for stream in self._streams:
+            stream.close()
+
+
+def _stream_readers(path: str, data_start: bytes) -> tuple[SpzHeader, list]:
+    """The header and one reader per stream (``read(k)`` gives the next k bytes), each on its own file handle.
+
+    v4: each stream is its own zstd frame at an offset the table of contents gives. v1-3: one gzip stream
+    holds the streams back to back, so each reader decompresses from the start and skips to its stream.
+    """
+    if data_start[:2] == b"\x1f\x8b":
+        header = read_header(path)
+        sizes = _stream_sizes(header.count, header.version, header.sh_degree)
+        readers, offset = [], _LEGACY_HEADER.size
+        for size in sizes:
+            reader = gzip.open(path, "rb")
+            reader.seek(offset)  # decompresses and discards what lies before
+            readers.append(reader)
+            offset += size
+        return header, readers
+    header, num_streams, toc_offset = _v4_header(data_start, path)
+    sizes = _stream_sizes(header.count, header.version, header.sh_degree)
+    present = [i for i, size in enumerate(sizes) if size]
+    if num_streams != len(present):
+        raise SplatFormatError(f"{path}: {num_streams} streams, expected {len(present)} for {header.count} splats "
+                               f"of SH degree {header.sh_degree}")
+    with open(path, "rb") as f:
+        f.seek(toc_offset)
+        toc = f.read(num_streams * _TOC_ENTRY.size)
+    if len(toc) != num_streams * _TOC_ENTRY.size:
+        raise SplatFormatError(f"{path}: truncated table of contents")
+    readers: list = [io.BytesIO(b"")] * len(sizes)
+    offset = toc_offset + len(toc)
+    for k, i in enumerate(present):
+        compressed, uncompressed = _TOC_ENTRY.unpack_from(toc, k * _TOC_ENTRY.size)
+        if uncompressed != sizes[i]:
+            raise SplatFormatError(f"{path}: stream {k} holds {uncompressed} bytes by the table of contents, "
+                                   f"{header.count} splats need {sizes[i]}")
+        f = open(path, "rb")  # noqa: SIM115  (closed by the caller with the reader)
+        f.seek(offset)
+        readers[i] = zstandard.ZstdDecompressor().stream_reader(f, closefd=True)
+        offset += compressed
+    return header, readers
+
+
+def _stream_error(path: str, error: Exception, splat: int) -> SplatFormatError:
+    if isinstance(error, EOFError):
+        return SplatFormatError(f"{path}: truncated gzip stream (it ends before its end marker, near splat {splat})")
+    return SplatFormatError(f"{path}: corrupt stream data near splat {splat}: {error}")
+
+
+def iter_chunks(path: str | os.PathLike, n: int = 1 << 20, frame: str = "rdf", device: str | torch.device = "cpu",
+                dtype: torch.dtype = torch.float32) -> Iterator[Splats]:
+    """Read an SPZ file ``n`` splats at a time, in file order: each chunk is the matching rows of :func:`read`.
+
+    Memory holds one chunk (and one decompressor per stream), whatever the file's size.
+
+    Raises:
+        SplatFormatError: as :func:`read`, raised at the chunk where a problem shows.
+    """
+    _check_frame(frame)
+    if n < 1:
+        raise ValueError(f"chunk size must be >= 1, got {n}")
+    path = os.fspath(path)
+    with open(path, "rb") as f:
+        start = f.read(_V4_HEADER.size)
+    try:
+        header, readers = _stream_readers(path, start)
+    except (zlib.error, EOFError, gzip.BadGzipFile) as e:
+        raise _stream_error(path, e, 0) from None
+    per_splat = [size // max(header.count, 1) for size in _stream_sizes(max(header.count, 1), header.version,
+                                                                        header.sh_degree)]
+    try:
+        for first in range(0, header.count, n):
+            m = min(n, header.count - first)
+            try:
+                parts = [reader.read(m * k) for reader, k in zip(readers, per_splat, strict=True)]
+            except (zstandard.ZstdError, zlib.error, EOFError, gzip.BadGzipFile) as e:
+                raise _stream_error(path, e, first) from None
+            if any(len(p) != m * k for p, k in zip(parts, per_splat, strict=True)):
+                raise SplatFormatError(f"{path}: truncated: the streams end before splat {first + m}")
+            yield _decode_streams(parts, header, frame, path, device, dtype)
+    finally:
+        for reader in readers:
+            reader.close()
+
+
+__all__ = ["DEFAULT_FRACTIONAL_BITS", "FRAMES", "SH_FLIP_SIGNS", "ChunkWriter", "SpzHeader", "flip_frame",
+           "iter_chunks", "read", "read_header", "write"]
