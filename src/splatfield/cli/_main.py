@@ -21,6 +21,7 @@ import typer
 from rich.markup import escape
 
 from ..errors import SplatfieldError
+from . import batch as _batch  # noqa: F401
 from . import collide as _collide  # noqa: F401
 from . import compress as _compress  # noqa: F401  (each command module registers its commands on `app`)
 from . import edit as _edit  # noqa: F401
