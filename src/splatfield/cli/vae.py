@@ -160,10 +160,13 @@ def train_cmd(
     = None,
     resume: Annotated[bool, typer.Option(help="Continue the run in --out if it has a checkpoint.")] = True,
     stop_after: Annotated[int | None, typer.Option(help="Stop (with a checkpoint) after this step.")] = None,
+    nproc: Annotated[int, typer.Option(min=1, help="Processes to train on (data-parallel: each draws its share "
+                                       "of the batch; gloo on CPU, NCCL on GPUs). torchrun works too.")] = 1,
 ) -> None:
     """Train an SF-VAE or parametric VAE on random Gaussians; resumable, deterministic under a seed.
 
-    Example: [bold]splatfield vae train --out runs/sf0 --model sfvae --sh-degree 0 --loss chamfer --steps 3000[/bold]
+    Example: [bold]splatfield vae train --out runs/sf0 --model sfvae --sh-degree 0 --loss chamfer --steps 3000
+    --nproc 2[/bold]
     """
     from ..vae.train import TrainConfig, train
 
@@ -180,7 +183,7 @@ def train_cmd(
         cfg = TrainConfig.from_dict(fields)
     except (TypeError, ValueError) as e:
         raise typer.BadParameter(str(e)) from None
-    path = train(cfg, out, resume=resume, progress=console.is_terminal, stop_after=stop_after)
+    path = train(cfg, out, resume=resume, progress=console.is_terminal, stop_after=stop_after, nproc=nproc)
     console.print(f"model: {path}")
 
 

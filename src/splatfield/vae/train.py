@@ -41,6 +41,7 @@ from .._runlog import CsvLog, InterruptAtStepEnd
 from ..errors import ConfigMismatchError, ModelFileError
 from ..sh import sh_to_rgb
 from ..splats import Splats
+from . import distributed
 from .data import GaussianDistribution, SplatStream, validation_splats
 from .losses import MATCHINGS, ReconLoss, kl_divergence, make_loss, sinkhorn_w2, theta_mse, view_colour_mse
 from .models import SFVAE, ParamVAE, model_from_config, reparameterise
@@ -495,8 +496,8 @@ def _restore_optimizer(opt: torch.optim.Optimizer, tensors: dict[str, Tensor], m
     opt.load_state_dict({"state": state, "param_groups": meta["param_groups"]})
 
 
-def _save_checkpoint(out_dir: Path, model: SFVAE | ParamVAE, opt: torch.optim.Optimizer, stream: SplatStream,
-                     step: int, elapsed_s: float, keep: int, logs: list[CsvLog]) -> None:
+def _save_checkpoint(out_dir: Path, model: SFVAE | ParamVAE, opt: torch.optim.Optimizer,
+                     stream_states: list[Tensor], step: int, elapsed_s: float, keep: int, logs: list[CsvLog]) -> None:
     """Commit the state after ``step`` whole steps: written aside, renamed into place, then named in latest.json.
 
     Only a complete ``checkpoints/step-N`` folder is ever renamed into place, and ``latest.json`` (the
@@ -510,11 +511,13 @@ def _save_checkpoint(out_dir: Path, model: SFVAE | ParamVAE, opt: torch.optim.Op
     partial.mkdir(parents=True)
     save_model(model, partial / MODEL_FILE, step)
     tensors, opt_meta = _optimizer_tensors(opt)
-    tensors["rng.data"] = stream.state()
+    tensors["rng.data"] = stream_states[0]
+    for rank, state in enumerate(stream_states[1:], start=1):  # the other ranks' data streams
+        tensors[f"rng.data.rank{rank}"] = state
     tensors["rng.torch"] = torch.get_rng_state()
     if torch.cuda.is_available():
         tensors["rng.cuda"] = torch.cuda.get_rng_state()
-    meta = {"step": step, "elapsed_s": elapsed_s, "optimizer": opt_meta}
+    meta = {"step": step, "elapsed_s": elapsed_s, "optimizer": opt_meta, "world_size": len(stream_states)}
     data = st_save(tensors, metadata={META_KEY: json.dumps(meta)})
     with atomic_write(partial / STATE_FILE) as f:
         f.write(data)
@@ -535,8 +538,13 @@ def _save_checkpoint(out_dir: Path, model: SFVAE | ParamVAE, opt: torch.optim.Op
 
 
 def _load_checkpoint(out_dir: Path, model: SFVAE | ParamVAE, opt: torch.optim.Optimizer, stream: SplatStream,
-                     device: torch.device) -> tuple[int, float]:
-    """Restore the committed checkpoint -> (its step, training seconds spent until then)."""
+                     device: torch.device, data_seed: int) -> tuple[int, float]:
+    """Restore the committed checkpoint -> (its step, training seconds spent until then).
+
+    Each rank continues its own data stream when the checkpoint was written by as many ranks; with another
+    number of ranks every stream starts afresh from a seed of (data seed, rank, step), so a resumed run is
+    reproducible but is not the run it would have been without the change.
+    """
     latest = json.loads((out_dir / LATEST_FILE).read_text())
     ckpt = out_dir / latest["dir"]
     weights, _ = _read_safetensors(ckpt / MODEL_FILE)
@@ -544,8 +552,14 @@ def _load_checkpoint(out_dir: Path, model: SFVAE | ParamVAE, opt: torch.optim.Op
     tensors, metadata = _read_safetensors(ckpt / STATE_FILE)
     meta = json.loads(metadata[META_KEY])
     _restore_optimizer(opt, tensors, meta["optimizer"], device)
-    stream.set_state(tensors["rng.data"])
+    rank, size = distributed.world()
+    if int(meta.get("world_size", 1)) == size:
+        stream.set_state(tensors["rng.data" if rank == 0 else f"rng.data.rank{rank}"])
+    else:
+        stream.generator.manual_seed(distributed.rank_seed(data_seed, rank) + 7919 * int(meta["step"]))
     torch.set_rng_state(tensors["rng.torch"])
+    if rank > 0:  # the reparameterisation noise of the other ranks must differ from rank 0's
+        torch.manual_seed(int(torch.randint(0, 2**62, (1,))) + rank)
     if "rng.cuda" in tensors and torch.cuda.is_available():
         torch.cuda.set_rng_state(tensors["rng.cuda"])
     # Checkpoints from before the clock was saved restart it at zero.
@@ -564,8 +578,12 @@ def _load_pool(paths: list[str]) -> Splats | None:
 
 # ------------------------------------------------------------------------------------------ train
 def train(config: TrainConfig, out_dir: str | Path, resume: bool = True, progress: bool = True,
-          stop_after: int | None = None) -> Path:
+          stop_after: int | None = None, nproc: int = 1) -> Path:
     """Train a VAE as ``config`` says, writing logs and checkpoints into ``out_dir``.
+
+    With ``nproc`` > 1 the run goes on ``nproc`` processes of this machine (data-parallel, see
+    :mod:`splatfield.vae.distributed`); inside a process group (torchrun, or those processes) every rank
+    calls this and rank 0 writes the files.
 
     Args:
         config: the run.
@@ -574,6 +592,8 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = True, progres
             Without ``resume`` an existing run there is overwritten.
         progress: show a rich progress bar.
         stop_after: stop after this step with a checkpoint, as if interrupted (time-sliced runs).
+        nproc: processes to train on (``config.batch_size`` is split among them and must divide by it). A
+            checkpoint resumes with any number of processes.
 
     Returns:
         Path of the final model file (``out_dir/model.safetensors``), or of the newest checkpoint's model
@@ -585,33 +605,55 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = True, progres
             runtime fields, or ``config.init`` names a model of another architecture.
         ModelFileError: ``config.init`` or a checkpoint is not a readable model file.
     """
+    if nproc < 1:
+        raise ValueError(f"nproc must be >= 1, got {nproc}")
+    distributed.init_from_env(config.device)
+    rank, size = distributed.world()
+    if nproc > 1 and size == 1:
+        if config.batch_size % nproc:
+            raise ValueError(f"batch_size {config.batch_size} does not divide among {nproc} processes")
+        backend = distributed.backend_for(_device(config.device))
+        distributed.launch(train, nproc, backend, config, out_dir, resume=resume, progress=progress,
+                           stop_after=stop_after)
+        return _result_path(Path(out_dir), config.total_steps)
+    if config.batch_size % size:
+        raise ValueError(f"batch_size {config.batch_size} does not divide among {size} processes")
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     device = _device(config.device)
+    if device.type == "cuda" and size > 1:
+        device = torch.device("cuda", torch.cuda.current_device())
     total = config.total_steps
     resuming = resume and (out_dir / LATEST_FILE).exists()
-    if resuming:
+    if rank > 0:  # rank 0 prepares the folder (below) before the others read it
+        distributed.barrier()
+    else:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    if rank == 0 and resuming:
         saved = TrainConfig.from_json(out_dir / "config.json").to_dict()
         mine = config.to_dict()
         diff = sorted(k for k in mine if k not in _RUNTIME_FIELDS and mine[k] != saved.get(k))
         if diff:
             raise ConfigMismatchError(f"cannot resume {out_dir}: config differs in {', '.join(diff)} "
                                       "(resume=False, or --no-resume, starts it over)")
-    else:
+    elif rank == 0:
         # A fresh run: nothing of an earlier one may pass for this one's checkpoint or final model.
         shutil.rmtree(out_dir / "checkpoints", ignore_errors=True)
         (out_dir / LATEST_FILE).unlink(missing_ok=True)
         (out_dir / MODEL_FILE).unlink(missing_ok=True)
-    config.save(out_dir / "config.json")
+    if rank == 0:
+        config.save(out_dir / "config.json")
 
     torch.manual_seed(config.seed)
     model = config.build_model().to(device).train()
     opt = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     seeds = {"seed": config.seed, "data_seed": config.seed + 1, "val_seed": config.val_seed}
-    stream = SplatStream(config.batch_size, config.sh_degree, seeds["data_seed"], config.distribution(),
+    stream = SplatStream(config.batch_size // size, config.sh_degree,
+                         distributed.rank_seed(seeds["data_seed"], rank), config.distribution(),
                          _load_pool(config.pool_paths), config.pool_fraction)
+    if rank > 0 and not resuming:
+        torch.manual_seed(config.seed + 7919 * rank)  # each rank its own reparameterisation noise
     if resuming:
-        step, elapsed_before = _load_checkpoint(out_dir, model, opt, stream, device)
+        step, elapsed_before = _load_checkpoint(out_dir, model, opt, stream, device, seeds["data_seed"])
         # runs begun before provenance was recorded lack the file: what is known now is recorded then
         started = json.loads((out_dir / PROVENANCE_FILE).read_text()) if (out_dir / PROVENANCE_FILE).exists() \
             else {**start_record(seeds, {}, None, None, config.pool_paths, device), "initial_weights_sha256": None}
@@ -619,11 +661,15 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = True, progres
         init_path = _load_init(model, config.init) if config.init is not None else None
         step, elapsed_before = 0, 0.0
         started = start_record(seeds, model.state_dict(), config.init, init_path, config.pool_paths, device)
-        with atomic_write(out_dir / PROVENANCE_FILE, "w") as f:
-            json.dump(started, f, indent=1)
+        if rank == 0:
+            with atomic_write(out_dir / PROVENANCE_FILE, "w") as f:
+                json.dump({**started, "processes": size}, f, indent=1)
+    if rank == 0:
+        distributed.barrier()  # the folder is ready: the other ranks go on
+    distributed.broadcast_parameters(model)
     val_set = validation_splats(config.val_size, config.sh_degree, config.val_seed, config.distribution())
-    log = CsvLog(out_dir / "log.csv", step if resuming else None)
-    val_log = CsvLog(out_dir / "val.csv", step if resuming else None)
+    log = CsvLog(out_dir / "log.csv", step if resuming else None) if rank == 0 else None
+    val_log = CsvLog(out_dir / "val.csv", step if resuming else None) if rank == 0 else None
     field_loss = config.field_loss()
     end = total if stop_after is None else min(total, stop_after)
 
@@ -631,7 +677,7 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = True, progres
 
     bar = Progress(TextColumn("[bold]vae train"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
                    TextColumn("{task.fields[info]}"), TimeElapsedColumn(), TimeRemainingColumn(),
-                   disable=not progress)
+                   disable=not progress or rank > 0)
     t0 = time.perf_counter() - elapsed_before  # elapsed_s counts training time across resumptions
     with InterruptAtStepEnd() as interrupt, bar:
         task = bar.add_task("train", total=total, completed=step, info="")
@@ -642,36 +688,50 @@ def train(config: TrainConfig, out_dir: str | Path, resume: bool = True, progres
             terms = batch_losses(model, next(stream).to(device), config, field_loss, device)
             opt.zero_grad(set_to_none=True)
             terms["loss"].backward()
+            distributed.average_gradients(model)
             if config.grad_clip > 0:
                 torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip)
             opt.step()
             step += 1
-            values = {k: float(v.detach()) for k, v in terms.items()}
-            if step % config.log_every == 0 or step == end:
+            # Read once: a Ctrl-C arriving after this line is handled at the end of the next step (or on
+            # leaving the loop), never between this step's checkpoint and the raise. Every rank learns of
+            # a Ctrl-C that any rank saw, so they all checkpoint and stop at the same step.
+            mean_terms, (interrupted,) = distributed.mean_over_ranks(
+                [float(v.detach()) for v in terms.values()], [interrupt.pending])
+            values = dict(zip(terms, mean_terms, strict=True))
+            if rank == 0 and (step % config.log_every == 0 or step == end):
                 elapsed = time.perf_counter() - t0
                 log.write({"step": step, "lr": lr, **values, "elapsed_s": round(elapsed, 3)})
             bar.update(task, completed=step, info=f"loss {values['loss']:.4g}")
-            if step % config.val_every == 0 or step == total:
+            if rank == 0 and (step % config.val_every == 0 or step == total):
                 metrics = evaluate(model, val_set, config, device, chunk=config.batch_size)
                 val_log.write({"step": step, **metrics})
-            # Read once: a Ctrl-C arriving after this line is handled at the end of the next step (or on
-            # leaving the loop), never between this step's checkpoint and the raise.
-            interrupted = interrupt.pending
             if step % config.ckpt_every == 0 or step == end or interrupted:
-                _save_checkpoint(out_dir, model, opt, stream, step, time.perf_counter() - t0,
-                                 config.keep_checkpoints, [log, val_log])
+                states = distributed.gather_tensors(stream.state())
+                if rank == 0:
+                    _save_checkpoint(out_dir, model, opt, states, step, time.perf_counter() - t0,
+                                     config.keep_checkpoints, [log, val_log])
+                distributed.barrier()  # the checkpoint is committed before any rank goes on or stops
             if interrupted:
                 raise KeyboardInterrupt
-    if step < total:
-        latest = json.loads((out_dir / LATEST_FILE).read_text())
-        return out_dir / latest["dir"] / MODEL_FILE
-    provenance = finish_record(started, step, time.perf_counter() - t0)
-    save_model(model, out_dir / MODEL_FILE, step, {"train_config": config.to_dict(), "provenance": provenance})
-    return out_dir / MODEL_FILE
+    if step == total and rank == 0:
+        provenance = finish_record(started, step, time.perf_counter() - t0)
+        save_model(model, out_dir / MODEL_FILE, step, {"train_config": config.to_dict(), "provenance": provenance})
+    distributed.barrier()
+    return _result_path(out_dir, total)
+
+
+def _result_path(out_dir: Path, total: int) -> Path:
+    """The final model of a finished run, else the newest checkpoint's model."""
+    if (out_dir / MODEL_FILE).exists():
+        return out_dir / MODEL_FILE
+    latest = json.loads((out_dir / LATEST_FILE).read_text())
+    return out_dir / latest["dir"] / MODEL_FILE
 
 
 def main(argv: list[str] | None = None) -> None:
-    """``python -m splatfield.vae.train CONFIG.json OUT_DIR [--no-resume]``."""
+    """``python -m splatfield.vae.train CONFIG.json OUT_DIR [--no-resume] [--nproc N]``; also
+    ``torchrun --nproc-per-node N -m splatfield.vae.train CONFIG.json OUT_DIR``."""
     import argparse
 
     p = argparse.ArgumentParser(prog="python -m splatfield.vae.train", description=main.__doc__)
@@ -680,10 +740,12 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--no-resume", action="store_true")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--stop-after", type=int, default=None)
+    p.add_argument("--nproc", type=int, default=1, help="processes to start (under torchrun: leave at 1)")
     a = p.parse_args(argv)
     path = train(TrainConfig.from_json(a.config), a.out_dir, resume=not a.no_resume,
-                 progress=not a.no_progress, stop_after=a.stop_after)
-    print(path)
+                 progress=not a.no_progress, stop_after=a.stop_after, nproc=a.nproc)
+    if distributed.world()[0] == 0:
+        print(path)
 
 
 if __name__ == "__main__":
