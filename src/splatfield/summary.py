@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+from typing import Any
+
 import numpy as np
 import torch
 
@@ -20,22 +23,46 @@ def _stats(t: torch.Tensor) -> dict[str, float]:
 
 def summarize(splats: Splats, format: str | None = None) -> dict:
     """A JSON-ready summary: count, SH degree, format, bounds, opacity and scale statistics."""
-    n = len(splats)
-    info: dict = {"count": n, "sh_degree": splats.sh_degree, "format": format}
+    return _summary(splats.sh_degree, format, splats.means.detach().cpu(), splats.opacity_logits.detach().cpu(),
+                    splats.log_scales.detach().cpu())
+
+
+def summarize_file(path: str | os.PathLike, format: str | None = None, chunk_size: int = 1 << 20,
+                   **read_options: Any) -> dict:
+    """:func:`summarize` of a scene file; PLY, compressed PLY and SPZ files are read a chunk at a time, keeping
+    only the columns the summary needs (28 bytes per splat), so scenes larger than memory are summarised too."""
+    from .io import detect_format, file_info, load
+    from .io.streaming import STREAMING_FORMATS, iter_chunks
+
+    fmt = format or detect_format(path)
+    if fmt not in STREAMING_FORMATS:
+        return summarize(load(path, fmt, **read_options), fmt)
+    means, logits, log_scales = [], [], []
+    for chunk in iter_chunks(path, chunk_size, format=fmt, **read_options):
+        means.append(chunk.means)
+        logits.append(chunk.opacity_logits)
+        log_scales.append(chunk.log_scales)
+    if not means:
+        return {"count": 0, "sh_degree": file_info(path, fmt).sh_degree, "format": fmt}
+    return _summary(file_info(path, fmt).sh_degree, fmt, torch.cat(means), torch.cat(logits), torch.cat(log_scales))
+
+
+def _summary(sh_degree: int, format: str | None, means: torch.Tensor, opacity_logits: torch.Tensor,
+             log_scales: torch.Tensor) -> dict:
+    n = len(means)
+    info: dict = {"count": n, "sh_degree": sh_degree, "format": format}
     if n == 0:
         return info
-    means = splats.means.detach().cpu()
     lo, hi = robust_bounds(means)
     info["bounds"] = {
         "min": means.min(0).values.tolist(), "max": means.max(0).values.tolist(),
         "robust_min": lo.tolist(), "robust_max": hi.tolist(),
         "robust_extent": float(np.linalg.norm(hi - lo)),
     }
-    opac = splats.opacities.detach()
+    opac = torch.sigmoid(opacity_logits)
     info["opacity"] = _stats(opac)
     info["opacity"]["fraction_below_1_255"] = float((opac < 1 / 255).float().mean())
     info["opacity"]["fraction_exactly_1"] = float((opac == 1).float().mean())
-    info["scale"] = _stats(splats.scales.detach().max(-1).values)
-    ls = splats.log_scales.detach()
-    info["log_flatness"] = _stats(ls.min(-1).values - ls.max(-1).values)
+    info["scale"] = _stats(torch.exp(log_scales.max(-1).values))
+    info["log_flatness"] = _stats(log_scales.min(-1).values - log_scales.max(-1).values)
     return info

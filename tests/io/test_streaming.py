@@ -11,7 +11,7 @@ import torch
 import splatfield as sf
 from splatfield.errors import FormatRangeError, SplatFormatError, SplatValidationError
 from splatfield.example import random_splats
-from splatfield.io import compressed_ply, ply, spz
+from splatfield.io import _writing, compressed_ply, ply, spz
 from splatfield.io.streaming import convert, iter_chunks, open_writer
 
 pytestmark = pytest.mark.filterwarnings("ignore::splatfield.errors.DataLossWarning")
@@ -205,3 +205,20 @@ def test_open_writer_and_iter_chunks_name_the_formats_that_stream(tmp_path):
         open_writer(tmp_path / "b.sog", 10, 0)
     with pytest.raises(FileNotFoundError):
         convert(tmp_path / "missing.ply", tmp_path / "x.ply")
+
+
+def test_sub_blocks_inside_a_chunk_change_nothing(tmp_path, monkeypatch):
+    s = random_splats(3000, 3, seed=14)
+    spz.write(s, tmp_path / "a.spz")
+    compressed_ply.write(s, tmp_path / "a.compressed.ply")
+    whole_spz, whole_cply = spz.read(tmp_path / "a.spz"), compressed_ply.read(tmp_path / "a.compressed.ply")
+    for module in (spz, compressed_ply, _writing):
+        monkeypatch.setattr(module, "SUB_BLOCK", 512)
+    assert _concat(spz.iter_chunks(tmp_path / "a.spz", 2000)) == whole_spz
+    assert _concat(compressed_ply.iter_chunks(tmp_path / "a.compressed.ply", 2000)) == whole_cply
+    with compressed_ply.ChunkWriter(tmp_path / "b.compressed.ply", len(s), 3) as out:
+        out.append(s)
+    assert (tmp_path / "b.compressed.ply").read_bytes() == (tmp_path / "a.compressed.ply").read_bytes()
+    with spz.ChunkWriter(tmp_path / "b.spz", len(s), 3, largest_coordinate=float(s.means.abs().max())) as out:
+        out.append(s)
+    assert spz.read(tmp_path / "b.spz") == whole_spz

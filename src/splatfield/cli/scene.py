@@ -31,15 +31,18 @@ def info(
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
     spz_frame: SpzFrameOption = SpzFrame.rdf,
 ) -> None:
-    """Count, SH degree, format, bounds and opacity / scale statistics of a scene.
+    """Count, SH degree, format, bounds and opacity / scale statistics of a scene (PLY and SPZ scenes are read a
+    chunk at a time).
 
     Example: [bold]splatfield info scene.ply --json[/bold]
     """
     from ..io import detect_format
-    from ..summary import summarize
+    from ..summary import summarize_file
 
-    splats = _load(file, spz_frame)
-    summary = summarize(splats, detect_format(file))
+    if not file.exists():
+        raise FileNotFoundError(f"no such file: {file}")
+    fmt = detect_format(file)
+    summary = summarize_file(file, fmt, **({"frame": spz_frame.value} if fmt == "spz" else {}))
     summary["file"] = str(file)
     summary["file_bytes"] = file.stat().st_size
     if as_json:

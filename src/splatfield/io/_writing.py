@@ -40,6 +40,19 @@ def warn_extras_dropped(splats: Splats, path: str | os.PathLike, format_name: st
                       f"{', '.join(splats.extras)}", DataLossWarning, stacklevel=3)
 
 
+# Rows that streaming readers decode and writers encode at a time inside one chunk: their float64
+# temporaries (about 1 kB per splat at SH 3) then stay near 64 MB whatever the chunk size. A multiple of
+# 256, the compressed PLY chunk, so that blocks never split one of its chunks.
+SUB_BLOCK = 1 << 16
+
+
+def in_blocks(n: int, decode) -> Splats:
+    """``decode(start, stop)`` over rows ``0..n`` in blocks of :data:`SUB_BLOCK`, concatenated."""
+    if n <= SUB_BLOCK:
+        return decode(0, n)
+    return Splats.concat([decode(start, min(n, start + SUB_BLOCK)) for start in range(0, n, SUB_BLOCK)])
+
+
 class ChunkedWriter:
     """What every streaming writer shares: an atomic target, a splat count given up front, append / close.
 

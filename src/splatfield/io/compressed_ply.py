@@ -27,6 +27,7 @@ differs from the input's; pass ``morton=False`` to keep the input order (larger 
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Iterator
 
@@ -40,7 +41,7 @@ from ..morton import morton_order
 from ..sh import C0, num_sh_coeffs
 from ..splats import Splats
 from ._plyheader import PlyHeader, read_header
-from ._writing import ChunkedWriter, checked_for_writing, warn_extras_dropped
+from ._writing import SUB_BLOCK, ChunkedWriter, checked_for_writing, in_blocks, warn_extras_dropped
 
 CHUNK_SIZE = 256
 
@@ -191,6 +192,13 @@ def _decode(chunks: np.ndarray, vertices: np.ndarray, sh_records: np.ndarray | N
     sh[:, 0] = (rgb - 0.5) / C0
     return Splats.from_numpy(means=means, quats=quats, log_scales=log_scales, opacity_logits=opacity_logits, sh=sh,
                              device=device, dtype=dtype)
+
+
+def _decode_rows(chunks: np.ndarray, vertices: np.ndarray, sh_records: np.ndarray | None,
+                 device: str | torch.device, dtype: torch.dtype, start: int, stop: int) -> Splats:
+    """:func:`_decode` of rows ``start..stop`` (``start`` a multiple of 256) of a run of records."""
+    return _decode(chunks[start // CHUNK_SIZE : -(-stop // CHUNK_SIZE)], vertices[start:stop],
+                   None if sh_records is None else sh_records[start:stop], device, dtype)
 
 
 def _decode_sh(records: np.ndarray | None, n: int) -> np.ndarray:
@@ -360,11 +368,14 @@ class ChunkWriter(ChunkedWriter):
                              f"multiple of {CHUNK_SIZE}")
         if self.written == 0:
             warn_extras_dropped(s, self.path, "compressed PLY")
-        for i, part in enumerate(_pack(s, self.morton)):
-            data = part.tobytes()
-            self._file.seek(self._offsets[i])
-            self._file.write(data)
-            self._offsets[i] += len(data)
+        if self.morton:  # sorted whole, packed in blocks of whole 256-splat chunks: the same bytes
+            s = s[torch.from_numpy(morton_order(s.means.numpy().astype(np.float64)))]
+        for start in range(0, len(s), SUB_BLOCK):
+            for i, part in enumerate(_pack(s[start : start + SUB_BLOCK], morton=False)):
+                data = part.tobytes()
+                self._file.seek(self._offsets[i])
+                self._file.write(data)
+                self._offsets[i] += len(data)
 
 
 def iter_chunks(path: str | os.PathLike, n: int = 1 << 20, device: str | torch.device = "cpu",
@@ -401,8 +412,9 @@ def iter_chunks(path: str | os.PathLike, n: int = 1 << 20, device: str | torch.d
         for start in range(0, count, rows):
             m = min(rows, count - start)
             chunks = records("chunk", start // CHUNK_SIZE, -(-m // CHUNK_SIZE))
-            yield _decode(chunks, records("vertex", start, m), records("sh", start, m) if sh is not None else None,
-                          device, dtype)
+            vertices = records("vertex", start, m)
+            sh_records = records("sh", start, m) if sh is not None else None
+            yield in_blocks(m, functools.partial(_decode_rows, chunks, vertices, sh_records, device, dtype))
 
 
 __all__ = ["CHUNK_SIZE", "ChunkWriter", "iter_chunks", "read", "write"]

@@ -33,6 +33,7 @@ skipped with a warning; the antialiased flag is not kept.
 
 from __future__ import annotations
 
+import functools
 import gzip
 import io
 import os
@@ -53,7 +54,7 @@ from ..errors import DataLossWarning, FormatRangeError, SplatFormatError
 from ..geometry import from_smallest_three, smallest_three
 from ..sh import num_sh_coeffs
 from ..splats import Splats
-from ._writing import ChunkedWriter, checked_for_writing, warn_extras_dropped
+from ._writing import SUB_BLOCK, ChunkedWriter, checked_for_writing, in_blocks, warn_extras_dropped
 
 MAGIC = 0x5053474E  # b"NGSP" little-endian
 LATEST_VERSION = 4
@@ -557,11 +558,12 @@ class ChunkWriter(ChunkedWriter):
     def _write(self, s: Splats) -> None:
         if self.written == 0:
             warn_extras_dropped(s, self.path, "SPZ")
-        arrays = _file_arrays(s, self.frame)
-        _fractional_bits(arrays["means"], self.fractional_bits)  # raises for a chunk beyond the range
-        for stream, data in zip(self._streams, _encode_streams(arrays, self.version, self.fractional_bits,
-                                                               *self._bits), strict=True):
-            stream.write(data)
+        for start in range(0, len(s), SUB_BLOCK):
+            arrays = _file_arrays(s[start : start + SUB_BLOCK], self.frame)
+            _fractional_bits(arrays["means"], self.fractional_bits)  # raises for a chunk beyond the range
+            for stream, data in zip(self._streams, _encode_streams(arrays, self.version, self.fractional_bits,
+                                                                   *self._bits), strict=True):
+                stream.write(data)
 
     def _finish(self) -> None:
         f, n = self._file, self.count
@@ -641,6 +643,13 @@ def _stream_readers(path: str, data_start: bytes) -> tuple[SpzHeader, list]:
     return header, readers
 
 
+def _decode_rows(parts: list[bytes], per_splat: list[int], header: SpzHeader, frame: str, path: str,
+                 device: str | torch.device, dtype: torch.dtype, start: int, stop: int) -> Splats:
+    """:func:`_decode_streams` of splats ``start..stop`` of the streams' bytes ``parts``."""
+    return _decode_streams([p[start * k : stop * k] for p, k in zip(parts, per_splat, strict=True)], header, frame,
+                           path, device, dtype)
+
+
 def _stream_error(path: str, error: Exception, splat: int) -> SplatFormatError:
     if isinstance(error, EOFError):
         return SplatFormatError(f"{path}: truncated gzip stream (it ends before its end marker, near splat {splat})")
@@ -677,7 +686,7 @@ def iter_chunks(path: str | os.PathLike, n: int = 1 << 20, frame: str = "rdf", d
                 raise _stream_error(path, e, first) from None
             if any(len(p) != m * k for p, k in zip(parts, per_splat, strict=True)):
                 raise SplatFormatError(f"{path}: truncated: the streams end before splat {first + m}")
-            yield _decode_streams(parts, header, frame, path, device, dtype)
+            yield in_blocks(m, functools.partial(_decode_rows, parts, per_splat, header, frame, path, device, dtype))
     finally:
         for reader in readers:
             reader.close()

@@ -21,7 +21,11 @@ from .model_file import resolve_model_file
 from .models import SFVAE, ParamVAE, count_parameters
 from .train import load_model
 
-DEFAULT_CHUNK = 16384
+# Gaussians per chunk of sampling, network and inversion. The float64 fields and the SH-3 inversion hold
+# about 10 kB per Gaussian while a chunk is in flight: measured with benchmarks/bench_scale.py's generated
+# SH-3 scenes (`python benchmarks/bench_scale.py --codec-chunks`), 16384 peaked at 2.0-2.9 GB of memory in
+# `splatfield reconstruct` (varying run to run) and 4096 at about 1.1 GB, at the same speed.
+DEFAULT_CHUNK = 4096
 # Gaussians per network call inside a chunk: the SF-VAE's hidden activations are P * width floats per
 # Gaussian (147 kB at P = 144, width 256), so 64 keep them at ~9 MB, near the caches. Measured on this CPU
 # (bfloat16, quiet machine): 64 decoded 9,300-11,200 Gaussians/s against 5,900-7,500 at 128 and 3,500 at
@@ -201,7 +205,7 @@ class VAECodec:
             part = splats[sl]
             if isinstance(self.model, SFVAE):
                 # float64 field (thin splats keep their colours), float32 network input built per network
-                # batch (the view-colour channels of a whole chunk would be 16384 x 144 x 45 float64s)
+                # batch (the view-colour channels of a whole chunk would be 4096 x 144 x 45 float64s)
                 f = sample(part, n_points=self.model.n_points)
                 mu = self._network(lambda fp: self.model.encode(self.model.encoder_input(fp))[0], f)
                 centers.append(part.means)
