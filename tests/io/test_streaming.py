@@ -222,3 +222,14 @@ def test_sub_blocks_inside_a_chunk_change_nothing(tmp_path, monkeypatch):
     with spz.ChunkWriter(tmp_path / "b.spz", len(s), 3, largest_coordinate=float(s.means.abs().max())) as out:
         out.append(s)
     assert spz.read(tmp_path / "b.spz") == whole_spz
+
+
+@pytest.mark.parametrize("name", ["r.ply", "r.compressed.ply", "r.spz"])
+def test_a_range_of_splats_is_those_rows(tmp_path, name):
+    s = random_splats(1500, 1, seed=15)
+    sf.save(s, tmp_path / name)
+    whole = sf.load(tmp_path / name)
+    assert _concat(iter_chunks(tmp_path / name, 256, start=300, stop=1100)) == whole[300:1100]
+    assert _concat(iter_chunks(tmp_path / name, 1 << 20, start=1000)) == whole[1000:]
+    with pytest.raises(ValueError, match="outside the file's 0:1500"):
+        next(iter_chunks(tmp_path / name, 256, start=10, stop=1600))

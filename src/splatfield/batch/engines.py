@@ -4,7 +4,9 @@ Both engines call :func:`execute` in a fresh worker process with the same number
 they write the same bytes. An operation is any picklable callable ``op(input_path, output_path)`` that
 writes the output atomically (every splatfield writer does); it may set ``op.uses_gpu = True`` to ask Ray for
 a GPU, ``op.memory_factor`` (bytes of memory per byte of input, default :data:`MEMORY_FACTOR`) and
-``op.preload`` (modules the local engine's workers import before they fork).
+``op.preload`` (modules the local engine's workers import before they fork). An operation that can work
+on part of a scene sets ``op.splits = True`` and takes the range as a third argument,
+``op(input_path, part_path, (start, stop))`` (see :mod:`splatfield.batch.parts`).
 
 Records come back in the order tasks finish. An interruption (Ctrl-C) cancels the tasks not yet started;
 those already recorded stay recorded.
@@ -65,12 +67,12 @@ def execute(op: Op, task: Task, threads: int) -> Record:
     output = Path(task.output)
     try:
         output.parent.mkdir(parents=True, exist_ok=True)
-        op(task.input, task.output)
+        op(task.input, task.output) if task.part is None else op(task.input, task.output, task.part)
         status, error = "done", None
     except Exception as e:  # noqa: BLE001  (one scene's failure, whatever it is, must not stop the others)
         status, error = "failed", _describe(e)
     size = _output_bytes(output) if status == "done" else 0
-    return Record(task.input, task.output, status, error, round(time.perf_counter() - start, 3), size)
+    return Record(task.key, task.output, status, error, round(time.perf_counter() - start, 3), size)
 
 
 def _threads_per_task(workers: int) -> int:

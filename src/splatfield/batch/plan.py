@@ -23,10 +23,17 @@ _COMPOUND = (".compressed.ply", ".latents.npz")
 
 @dataclass(frozen=True)
 class Task:
-    """One scene of a batch: its input file and the output the operation writes."""
+    """One scene of a batch (its input file and the output the operation writes), or one part of a huge scene:
+    splats ``part[0] .. part[1] - 1`` of the input, written to a part file that the batch assembles."""
 
     input: str
     output: str
+    part: tuple[int, int] | None = None
+
+    @property
+    def key(self) -> str:
+        """How the manifest names the task: the input, and for a part its range (``scene.ply#0:4194304``)."""
+        return self.input if self.part is None else f"{self.input}#{self.part[0]}:{self.part[1]}"
 
 
 def stem_of(name: str) -> str:

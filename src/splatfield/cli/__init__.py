@@ -1,7 +1,7 @@
 """The `splatfield` command line: a thin layer over the library.
 
 Every command maps to a library call (``sf.load``, ``sf.save``, ``splatfield.views.render_views``,
-``splatfield.compare.compare_scenes`` ...); the error rule is in :mod:`splatfield.cli._main`.
+``splatfield.compare.compare_scenes`` ...); the error rule is in :mod:`splatfield.cli._run`.
 """
 
 from ._app import app

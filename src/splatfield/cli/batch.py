@@ -46,6 +46,7 @@ _COMMANDS: dict[str, tuple[tuple[str, ...], bool, str | None]] = {
     "eval": (("vae", "eval"), True, ".json"),
 }
 _LABELS = ("internal error: ", "usage error: ", "error: ")
+_SPLITTING = ("encode", "reconstruct")  # the commands that take --splats START:STOP
 
 
 class BatchCommandError(SplatfieldError):
@@ -60,17 +61,32 @@ class CommandOp:
     words: tuple[str, ...]
     args: tuple[str, ...]
     json_output: bool
-    preload: tuple[str, ...] = ("splatfield.cli._main",)
+    splits: bool = False  # takes a range of splats (``--splats START:STOP``): huge scenes run in parts
+    preload: tuple[str, ...] = ("splatfield.cli._commands", "splatfield.cli._run")
 
-    def __call__(self, src: str, dst: str) -> None:
+    @property
+    def write_options(self) -> dict:
+        """How the parts of a split scene are written into its output: the command's own ``--spz-frame``."""
+        args = list(self.args)
+        for i, arg in enumerate(args):
+            if arg.startswith("--spz-frame="):
+                return {"frame": arg.split("=", 1)[1]}
+            if arg == "--spz-frame" and i + 1 < len(args):
+                return {"frame": args[i + 1]}
+        return {}
+
+    def __call__(self, src: str, dst: str, part: tuple[int, int] | None = None) -> None:
         from .._atomic import atomic_write
-        from ._main import main
+        from . import _commands  # noqa: F401  (registers the commands this runs)
+        from ._run import run
 
         out, err = io.StringIO(), io.StringIO()
         argv = [*self.words, src, *([] if self.json_output else [dst]), *self.args,
                 *(["--json"] if self.json_output else [])]
+        if part is not None:
+            argv += ["--splats", f"{part[0]}:{part[1]}"]
         with redirect_stdout(out), redirect_stderr(err):
-            status = main(argv)
+            status = run(argv)
         if status != 0:
             lines = [line for line in err.getvalue().splitlines() if line.startswith(_LABELS)]
             message = lines[-1] if lines else f"exit status {status}"
@@ -85,7 +101,7 @@ class CommandOp:
 def command_op(op: str, op_args: str = "") -> tuple[CommandOp, str | None]:
     """The operation of ``splatfield batch OP --op-args ARGS`` and its default output extension."""
     words, json_output, extension = _COMMANDS[op]
-    return CommandOp(words, tuple(shlex.split(op_args)), json_output), extension
+    return CommandOp(words, tuple(shlex.split(op_args)), json_output, splits=op in _SPLITTING), extension
 
 
 @app.command()
@@ -103,6 +119,9 @@ def batch(
                                          "after `splatfield OP IN OUT`, e.g. '--sh-degree 2'.")] = "",
     ext: Annotated[str | None, typer.Option(help="Output extension, e.g. .spz (needed by convert); default: "
                                             "the command's (.sfz, .latents.npz, .json) or the input's.")] = None,
+    split: Annotated[int, typer.Option(min=0, help="encode / reconstruct: scenes of more splats than this run "
+                                       "as parts of this many (one task each, assembled in order); 0: never.")]
+    = 1 << 22,
 ) -> None:
     """Run one command over many scenes; resumable (finished scenes are skipped on a rerun), one failure never
     stops the others (exit status 1 at the end if any failed).
@@ -132,8 +151,8 @@ def batch(
                 console.print(f"failed: {where}{record.error}")
 
         result = run_batch(operation, [str(p) for p in inputs], out, extension=ext or default_ext,
-                           engine=engine.value, workers=workers, address=address, on_start=started,
-                           on_record=finished)
+                           engine=engine.value, workers=workers, address=address, split=split or None,
+                           on_start=started, on_record=finished)
     done = len(result.records) - len(result.failed)
     console.print(f"{done} done, {len(result.failed)} failed, {len(result.skipped)} skipped; "
                   f"manifest: {out / 'manifest.jsonl'}")

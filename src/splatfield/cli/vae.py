@@ -62,6 +62,25 @@ def _frame_options(path: Path, spz_frame: SpzFrame, reading: bool) -> dict:
     return {"frame": spz_frame.value} if fmt == "spz" else {}
 
 
+SplatRangeOption = Annotated[
+    str | None,
+    typer.Option("--splats", metavar="START:STOP", help="Only splats START..STOP-1 of the scene (how `splatfield "
+                 "batch` splits a huge scene into parts)."),
+]
+
+
+def _splat_range(text: str | None) -> tuple[int, int] | None:
+    if text is None:
+        return None
+    start, sep, stop = text.partition(":")
+    try:
+        if not sep:
+            raise ValueError
+        return int(start), int(stop)
+    except ValueError:
+        raise typer.BadParameter(f"--splats expects START:STOP (two integers), got {text!r}") from None
+
+
 def _scene_sh_degree(path: Path) -> int:
     from ..io import file_info
 
@@ -77,6 +96,7 @@ def encode(
     model: ModelOption = None,
     spz_frame: SpzFrameOption = SpzFrame.rdf,
     precision: PrecisionOption = Precision.auto,
+    splats: SplatRangeOption = None,
 ) -> None:
     """Encode every Gaussian of a scene into a latent vector (PLY / SPZ scenes are read a chunk at a time).
 
@@ -85,8 +105,8 @@ def encode(
     from ..vae.files import encode_file
 
     codec = _codec(model, _scene_sh_degree(src), precision)
-    latents = _with_progress("encoding", encode_file, codec, src, dst, read_options=_frame_options(src, spz_frame,
-                                                                                                 True))
+    latents = _with_progress("encoding", encode_file, codec, src, dst,
+                             read_options=_frame_options(src, spz_frame, True), splat_range=_splat_range(splats))
     console.print(f"wrote {dst}: {len(latents):,} latents of dimension {latents.z.shape[1]} ({codec.model_id})")
 
 
@@ -121,6 +141,7 @@ def reconstruct(
     model: ModelOption = None,
     spz_frame: SpzFrameOption = SpzFrame.rdf,
     precision: PrecisionOption = Precision.auto,
+    splats: SplatRangeOption = None,
 ) -> None:
     """Encode and decode a scene (the codec's round trip), a chunk at a time in bounded memory.
 
@@ -132,7 +153,7 @@ def reconstruct(
     codec = _codec(model, _scene_sh_degree(src), precision)
     info = _with_progress("reconstructing", reconstruct_file, codec, src, dst,
                           read_options=_frame_options(src, spz_frame, True),
-                          write_options=_frame_options(dst, spz_frame, False))
+                          write_options=_frame_options(dst, spz_frame, False), splat_range=_splat_range(splats))
     console.print(f"wrote {dst}: {info} ({codec.model_id})")
 
 

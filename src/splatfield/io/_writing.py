@@ -46,6 +46,15 @@ def warn_extras_dropped(splats: Splats, path: str | os.PathLike, format_name: st
 SUB_BLOCK = 1 << 16
 
 
+def check_range(start: int, stop: int | None, count: int) -> tuple[int, int]:
+    """(start, stop) of a range of splats of a file of ``count``, ``stop`` None meaning the end; ValueError
+    outside ``0 <= start <= stop <= count``."""
+    stop = count if stop is None else stop
+    if not 0 <= start <= stop <= count:
+        raise ValueError(f"splat range {start}:{stop} is outside the file's 0:{count}")
+    return start, stop
+
+
 def in_blocks(n: int, decode) -> Splats:
     """``decode(start, stop)`` over rows ``0..n`` in blocks of :data:`SUB_BLOCK`, concatenated."""
     if n <= SUB_BLOCK:

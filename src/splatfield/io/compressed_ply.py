@@ -41,7 +41,7 @@ from ..morton import morton_order
 from ..sh import C0, num_sh_coeffs
 from ..splats import Splats
 from ._plyheader import PlyHeader, read_header
-from ._writing import SUB_BLOCK, ChunkedWriter, checked_for_writing, in_blocks, warn_extras_dropped
+from ._writing import SUB_BLOCK, ChunkedWriter, check_range, checked_for_writing, in_blocks, warn_extras_dropped
 
 CHUNK_SIZE = 256
 
@@ -379,9 +379,10 @@ class ChunkWriter(ChunkedWriter):
 
 
 def iter_chunks(path: str | os.PathLike, n: int = 1 << 20, device: str | torch.device = "cpu",
-                dtype: torch.dtype = torch.float32) -> Iterator[Splats]:
+                dtype: torch.dtype = torch.float32, start: int = 0, stop: int | None = None) -> Iterator[Splats]:
     """Read a compressed PLY file about ``n`` splats at a time (``n`` rounded up to whole 256-splat chunks),
-    in file order: each chunk is the matching rows of :func:`read`'s result.
+    in file order: each chunk is the matching rows of :func:`read`'s result. ``start`` / ``stop`` read only
+    splats ``start .. stop - 1``.
 
     Raises:
         SplatFormatError: as :func:`read`, raised before the first chunk.
@@ -409,12 +410,15 @@ def iter_chunks(path: str | os.PathLike, n: int = 1 << 20, device: str | torch.d
             f.seek(header.data_offset(name) + start * element.itemsize)
             return np.frombuffer(f.read(m * element.itemsize), dtype=element.dtype, count=m)
 
-        for start in range(0, count, rows):
-            m = min(rows, count - start)
-            chunks = records("chunk", start // CHUNK_SIZE, -(-m // CHUNK_SIZE))
-            vertices = records("vertex", start, m)
-            sh_records = records("sh", start, m) if sh is not None else None
-            yield in_blocks(m, functools.partial(_decode_rows, chunks, vertices, sh_records, device, dtype))
+        first, end = check_range(start, stop, count)
+        aligned = first - first % CHUNK_SIZE  # reading starts at a chunk's first splat
+        for begin in range(aligned, end, rows):
+            m = min(rows, end - begin)
+            chunks = records("chunk", begin // CHUNK_SIZE, -(-m // CHUNK_SIZE))
+            vertices = records("vertex", begin, m)
+            sh_records = records("sh", begin, m) if sh is not None else None
+            splats = in_blocks(m, functools.partial(_decode_rows, chunks, vertices, sh_records, device, dtype))
+            yield splats[first - begin :] if begin < first else splats
 
 
 __all__ = ["CHUNK_SIZE", "ChunkWriter", "iter_chunks", "read", "write"]

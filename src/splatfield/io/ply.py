@@ -38,7 +38,7 @@ from ..errors import SplatFormatError, SplatValidationError
 from ..sh import num_sh_coeffs
 from ..splats import Splats, is_extras_name
 from ._plyheader import PlyElement, PlyHeader, read_header
-from ._writing import ChunkedWriter, checked_for_writing
+from ._writing import ChunkedWriter, check_range, checked_for_writing
 
 _REQUIRED = (
     "x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity",
@@ -492,11 +492,12 @@ class ChunkWriter(ChunkedWriter):
 
 
 def iter_chunks(path: str | os.PathLike, n: int = 1 << 20, device: str | torch.device = "cpu",
-                dtype: torch.dtype = torch.float32) -> Iterator[Splats]:
+                dtype: torch.dtype = torch.float32, start: int = 0, stop: int | None = None) -> Iterator[Splats]:
     """Read a PLY file ``n`` splats at a time, in file order, holding one chunk in memory.
 
     Each chunk is what ``read(path)[i : i + n]`` would be (same values, same extras columns), checked as
     :func:`read` checks the whole file; the header and the file size are checked before the first chunk.
+    ``start`` / ``stop`` read only splats ``start .. stop - 1`` (binary files seek straight to them).
 
     Raises:
         SplatFormatError: as :func:`read`, raised at the chunk where a problem shows.
@@ -506,6 +507,7 @@ def iter_chunks(path: str | os.PathLike, n: int = 1 << 20, device: str | torch.d
     path = os.fspath(path)
     with open(path, "rb") as f:
         header, vertex, offset = _open_vertex(f, path)
+        first, end = check_range(start, stop, vertex.count)
         degree, columns, extra_names, dropped = _source_columns(vertex, path)
         if dropped:
             warnings.warn(f"{path}: vertex properties {', '.join(dropped)} dropped: not usable as Splats.extras "
@@ -514,11 +516,11 @@ def iter_chunks(path: str | os.PathLike, n: int = 1 << 20, device: str | torch.d
         kinds = {p.name: p.dtype.newbyteorder("=") for p in vertex.properties if p.name in extra_names}
         if header.is_binary:
             as_table = _table_maker(vertex)
-            buffer = np.empty(min(n, max(vertex.count, 1)) * vertex.itemsize, np.uint8)
+            buffer = np.empty(min(n, max(end - first, 1)) * vertex.itemsize, np.uint8)
         else:
-            lines = _ascii_vertex_lines(f, header, vertex)
-        for start in range(0, vertex.count, n):
-            m = min(n, vertex.count - start)
+            lines = itertools.islice(_ascii_vertex_lines(f, header, vertex), first, None)
+        for start in range(first, end, n):
+            m = min(n, end - start)
             extras: dict[str, np.ndarray] = {}
             if header.is_binary:
                 block = buffer[: m * vertex.itemsize]

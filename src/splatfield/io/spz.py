@@ -54,7 +54,7 @@ from ..errors import DataLossWarning, FormatRangeError, SplatFormatError
 from ..geometry import from_smallest_three, smallest_three
 from ..sh import num_sh_coeffs
 from ..splats import Splats
-from ._writing import SUB_BLOCK, ChunkedWriter, checked_for_writing, in_blocks, warn_extras_dropped
+from ._writing import SUB_BLOCK, ChunkedWriter, check_range, checked_for_writing, in_blocks, warn_extras_dropped
 
 MAGIC = 0x5053474E  # b"NGSP" little-endian
 LATEST_VERSION = 4
@@ -650,6 +650,15 @@ def _decode_rows(parts: list[bytes], per_splat: list[int], header: SpzHeader, fr
                            path, device, dtype)
 
 
+def _skip(reader, nbytes: int) -> None:
+    """Read and drop ``nbytes`` of a decompressing reader, a piece at a time."""
+    while nbytes > 0:
+        got = len(reader.read(min(nbytes, _PIECE)))
+        if got == 0:
+            return  # the short stream shows as truncated at the first chunk
+        nbytes -= got
+
+
 def _stream_error(path: str, error: Exception, splat: int) -> SplatFormatError:
     if isinstance(error, EOFError):
         return SplatFormatError(f"{path}: truncated gzip stream (it ends before its end marker, near splat {splat})")
@@ -657,10 +666,11 @@ def _stream_error(path: str, error: Exception, splat: int) -> SplatFormatError:
 
 
 def iter_chunks(path: str | os.PathLike, n: int = 1 << 20, frame: str = "rdf", device: str | torch.device = "cpu",
-                dtype: torch.dtype = torch.float32) -> Iterator[Splats]:
+                dtype: torch.dtype = torch.float32, start: int = 0, stop: int | None = None) -> Iterator[Splats]:
     """Read an SPZ file ``n`` splats at a time, in file order: each chunk is the matching rows of :func:`read`.
 
-    Memory holds one chunk (and one decompressor per stream), whatever the file's size.
+    Memory holds one chunk (and one decompressor per stream), whatever the file's size. ``start`` / ``stop``
+    read only splats ``start .. stop - 1`` (the streams are decompressed from their beginning all the same).
 
     Raises:
         SplatFormatError: as :func:`read`, raised at the chunk where a problem shows.
@@ -670,16 +680,19 @@ def iter_chunks(path: str | os.PathLike, n: int = 1 << 20, frame: str = "rdf", d
         raise ValueError(f"chunk size must be >= 1, got {n}")
     path = os.fspath(path)
     with open(path, "rb") as f:
-        start = f.read(_V4_HEADER.size)
+        head = f.read(_V4_HEADER.size)
     try:
-        header, readers = _stream_readers(path, start)
+        header, readers = _stream_readers(path, head)
     except (zlib.error, EOFError, gzip.BadGzipFile) as e:
         raise _stream_error(path, e, 0) from None
     per_splat = [size // max(header.count, 1) for size in _stream_sizes(max(header.count, 1), header.version,
                                                                         header.sh_degree)]
+    begin, end = check_range(start, stop, header.count)
     try:
-        for first in range(0, header.count, n):
-            m = min(n, header.count - first)
+        for reader, k in zip(readers, per_splat, strict=True):
+            _skip(reader, begin * k)
+        for first in range(begin, end, n):
+            m = min(n, end - first)
             try:
                 parts = [reader.read(m * k) for reader, k in zip(readers, per_splat, strict=True)]
             except (zstandard.ZstdError, zlib.error, EOFError, gzip.BadGzipFile) as e:

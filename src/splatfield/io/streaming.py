@@ -39,7 +39,7 @@ def _streaming_module(fmt: str):
 def iter_chunks(path: str | os.PathLike, chunk_size: int = DEFAULT_CHUNK, format: str | None = None,
                 **options: Any) -> Iterator[Splats]:
     """The splats of a PLY, compressed PLY or SPZ file, ``chunk_size`` at a time (options go to the reader:
-    ``frame=`` for SPZ).
+    ``frame=`` for SPZ; ``start=`` / ``stop=`` for a range of the splats).
 
     Raises:
         SplatFormatError: a format that does not stream, or a bad file (as the format's reader).

@@ -18,6 +18,7 @@ from typing import Any
 import torch
 
 from ..io import detect_format, file_info, load, output_format, save
+from ..io._writing import check_range
 from ..io.dispatch import FileInfo
 from ..io.streaming import STREAMING_FORMATS, iter_chunks, open_writer
 from .codec import Latents, VAECodec
@@ -32,26 +33,32 @@ def _whole_chunks(chunk_size: int) -> int:
     return -(-chunk_size // 256) * 256  # whole 256-splat chunks of a compressed PLY, at either end
 
 
-def _source_chunks(src: str | os.PathLike, chunk_size: int, read_options: dict[str, Any]):
-    """(count, chunks) of a scene file: streamed where its format streams, else one chunk of the whole."""
+def _source_chunks(src: str | os.PathLike, chunk_size: int, read_options: dict[str, Any],
+                   splat_range: tuple[int, int] | None = None):
+    """(count, chunks) of a scene file (or of splats ``start .. stop - 1`` of it): streamed where its format
+    streams, else one chunk of the whole."""
     chunk_size = _whole_chunks(chunk_size)
     if not os.path.exists(src):
         raise FileNotFoundError(f"no such file: {src}")
     fmt = detect_format(src)
     if fmt in STREAMING_FORMATS:
-        return file_info(src, fmt).count, iter_chunks(src, chunk_size, fmt, **read_options)
+        start, stop = check_range(*(splat_range or (0, None)), file_info(src, fmt).count)
+        return stop - start, iter_chunks(src, chunk_size, fmt, start=start, stop=stop, **read_options)
     whole = load(src, fmt, **read_options)
-    return len(whole), iter([whole])
+    start, stop = check_range(*(splat_range or (0, None)), len(whole))
+    return stop - start, iter([whole[start:stop]])
 
 
 def encode_file(codec: VAECodec, src: str | os.PathLike, dst: str | os.PathLike, chunk_size: int = FILE_CHUNK,
-                read_options: dict[str, Any] | None = None, progress: Progress | None = None) -> Latents:
-    """Encode the scene in ``src`` into a latents file ``dst`` (.npz, atomic), reading it a chunk at a time.
+                read_options: dict[str, Any] | None = None, progress: Progress | None = None,
+                splat_range: tuple[int, int] | None = None) -> Latents:
+    """Encode the scene in ``src`` (or its splats ``start .. stop - 1``, ``splat_range``) into a latents file
+    ``dst`` (.npz, atomic), reading it a chunk at a time.
 
     Returns:
         The latents written.
     """
-    count, chunks = _source_chunks(src, chunk_size, dict(read_options or {}))
+    count, chunks = _source_chunks(src, chunk_size, dict(read_options or {}), splat_range)
     centers, log_size = torch.empty(count, 3), torch.empty(count)
     z = torch.empty(count, codec.latent_dim)
     done = 0
@@ -96,18 +103,19 @@ def _write_chunks(produce: Callable[[Any], Any], count: int, chunks, dst: str | 
 
 def reconstruct_file(codec: VAECodec, src: str | os.PathLike, dst: str | os.PathLike,
                      chunk_size: int = FILE_CHUNK, read_options: dict[str, Any] | None = None,
-                     write_options: dict[str, Any] | None = None, progress: Progress | None = None) -> FileInfo:
-    """Encode and decode the scene in ``src`` and write the result to ``dst`` (format from its name, atomic),
-    a chunk at a time where both formats stream.
+                     write_options: dict[str, Any] | None = None, progress: Progress | None = None,
+                     splat_range: tuple[int, int] | None = None) -> FileInfo:
+    """Encode and decode the scene in ``src`` (or its splats ``start .. stop - 1``, ``splat_range``) and
+    write the result to ``dst`` (format from its name, atomic), a chunk at a time where both formats stream.
 
     An SPZ target without ``fractional_bits`` reads the source one more time first: the decoded means are
     the source's, whose largest coordinate fixes the position precision.
     """
     read_options = dict(read_options or {})
-    count, chunks = _source_chunks(src, chunk_size, read_options)
+    count, chunks = _source_chunks(src, chunk_size, read_options, splat_range)
 
     def largest() -> float:
-        _, again = _source_chunks(src, chunk_size, read_options)
+        _, again = _source_chunks(src, chunk_size, read_options, splat_range)
         return max((float(c.means.abs().max()) for c in again if len(c)), default=0.0)
 
     return _write_chunks(codec.reconstruct, count, chunks, dst, codec.sh_degree, dict(write_options or {}),
