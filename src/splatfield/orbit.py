@@ -16,9 +16,9 @@ def robust_bounds(means: torch.Tensor | np.ndarray, quantile: float = 0.02) -> t
     pts = means.detach().cpu().numpy() if isinstance(means, torch.Tensor) else np.asarray(means)
     if len(pts) == 0:
         raise ValueError("cannot frame an empty scene")
-    pts = pts.astype(np.float64)
     if len(pts) > 200_000:  # quantiles of a strided subsample are as robust and far cheaper
         pts = pts[:: len(pts) // 200_000]
+    pts = pts.astype(np.float64)
     return np.quantile(pts, quantile, axis=0), np.quantile(pts, 1 - quantile, axis=0)
 
 

@@ -27,7 +27,7 @@ def summarize(splats: Splats, format: str | None = None) -> dict:
                     splats.log_scales.detach().cpu())
 
 
-def summarize_file(path: str | os.PathLike, format: str | None = None, chunk_size: int = 1 << 20,
+def summarize_file(path: str | os.PathLike, format: str | None = None, chunk_size: int = 1 << 18,
                    **read_options: Any) -> dict:
     """:func:`summarize` of a scene file; PLY, compressed PLY and SPZ files are read a chunk at a time, keeping
     only the columns the summary needs (28 bytes per splat), so scenes larger than memory are summarised too."""
@@ -37,14 +37,16 @@ def summarize_file(path: str | os.PathLike, format: str | None = None, chunk_siz
     fmt = format or detect_format(path)
     if fmt not in STREAMING_FORMATS:
         return summarize(load(path, fmt, **read_options), fmt)
-    means, logits, log_scales = [], [], []
+    header = file_info(path, fmt)
+    # filled in place: concatenating chunks would hold the columns twice at the end
+    means, logits, log_scales = torch.empty(header.count, 3), torch.empty(header.count), torch.empty(header.count, 3)
+    done = 0
     for chunk in iter_chunks(path, chunk_size, format=fmt, **read_options):
-        means.append(chunk.means)
-        logits.append(chunk.opacity_logits)
-        log_scales.append(chunk.log_scales)
-    if not means:
-        return {"count": 0, "sh_degree": file_info(path, fmt).sh_degree, "format": fmt}
-    return _summary(file_info(path, fmt).sh_degree, fmt, torch.cat(means), torch.cat(logits), torch.cat(log_scales))
+        stop = done + len(chunk)
+        means[done:stop], logits[done:stop], log_scales[done:stop] = \
+            chunk.means, chunk.opacity_logits, chunk.log_scales
+        done = stop
+    return _summary(header.sh_degree, fmt, means, logits, log_scales)
 
 
 def _summary(sh_degree: int, format: str | None, means: torch.Tensor, opacity_logits: torch.Tensor,

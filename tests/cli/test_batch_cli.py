@@ -3,6 +3,11 @@
 from __future__ import annotations
 
 import json
+import os
+import socket
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -60,3 +65,26 @@ def test_bad_op_args_fail_each_scene_with_the_commands_message(scenes, tmp_path,
                  "--op-args", "--sh-degree 7"]) == 1
     (record,) = read_manifest(tmp_path / "c").values()
     assert record.status == "failed" and "--sh-degree must be 0..3" in record.error
+
+
+def test_ray_engine_joins_an_existing_cluster(scenes, tmp_path, capsys):
+    ray_cli = Path(sys.executable).with_name("ray")
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    address = f"127.0.0.1:{port}"
+    subprocess.run([str(ray_cli), "start", "--head", "--num-cpus", "2", "--port", str(port), "--node-ip-address",
+                    "127.0.0.1", "--include-dashboard", "false"], check=True, capture_output=True, env=env)
+    try:
+        status = main(["batch", "info", str(scenes / "scene3.ply"), "--out", str(tmp_path / "out"), "--engine",
+                       "ray", "--address", address])
+        assert status == 0, capsys.readouterr().err
+        assert json.loads((tmp_path / "out" / "scene3.json").read_text())["count"] == 270
+        import ray
+
+        assert not ray.is_initialized()  # the batch disconnected ...
+        probe = subprocess.run([str(ray_cli), "status", "--address", address], capture_output=True, env=env)
+        assert probe.returncode == 0  # ... and left the cluster running
+    finally:
+        subprocess.run([str(ray_cli), "stop", "--force"], capture_output=True, env=env)
