@@ -270,14 +270,7 @@ def read(path: str | os.PathLike, device: str | torch.device = "cpu", dtype: tor
             for name in extra_names:
                 extras[name][:] = table[:, vertex.property_names.index(name)]
 
-        k = num_sh_coeffs(degree)
-        tensors = {
-            "means": torch.empty(n, 3), "quats": torch.empty(n, 4), "log_scales": torch.empty(n, 3),
-            "opacity_logits": torch.empty(n), "sh": torch.empty(n, k, 3),
-        }
-        # numpy views sharing memory with the tensors: filling them fills the result without copies.
-        outputs = [t.numpy() for t in tensors.values()]
-        outputs[-1] = outputs[-1].reshape(n, 3 * k)
+        tensors, outputs = _empty_fields(n, num_sh_coeffs(degree))
         cols = columns
         invalid_rows = 0
 
@@ -292,12 +285,29 @@ def read(path: str | os.PathLike, device: str | torch.device = "cpu", dtype: tor
                 table = table.astype(np.float32)
             fill(table, 0)
 
+    return _finished(tensors, extras, invalid_rows, path, device, dtype)
+
+
+def _empty_fields(n: int, k: int) -> tuple[dict[str, torch.Tensor], list[np.ndarray]]:
+    """The five fields of ``n`` splats with ``k`` SH coefficients, uninitialised, and the numpy views that
+    :func:`_scatter` fills (sharing memory with the tensors, so filling them fills the result without copies)."""
+    tensors = {"means": torch.empty(n, 3), "quats": torch.empty(n, 4), "log_scales": torch.empty(n, 3),
+               "opacity_logits": torch.empty(n), "sh": torch.empty(n, k, 3)}
+    outputs = [t.numpy() for t in tensors.values()]
+    outputs[-1] = outputs[-1].reshape(n, 3 * k)
+    return tensors, outputs
+
+
+def _finished(tensors: dict[str, torch.Tensor], extras: dict[str, np.ndarray], invalid_rows: int, where: str,
+              device: str | torch.device, dtype: torch.dtype) -> Splats:
+    """The splats of filled fields, validated when :func:`_scatter` counted bad rows (the error names
+    ``where``), on ``device`` as ``dtype``."""
     splats = Splats(**tensors, extras={name: torch.from_numpy(values) for name, values in extras.items()})
     if invalid_rows:
         try:
             splats.validate()
         except SplatValidationError as e:
-            raise SplatFormatError(f"{path}: {e}") from None
+            raise SplatFormatError(f"{where}: {e}") from None
     return splats if (torch.device(device), dtype) == (torch.device("cpu"), torch.float32) else splats.to(device, dtype)
 
 
@@ -536,19 +546,9 @@ def iter_chunks(path: str | os.PathLike, n: int = 1 << 20, device: str | torch.d
                           for name, kind in kinds.items()}
                 with np.errstate(over="ignore"):
                     table = table.astype(np.float32)
-            tensors = {"means": torch.empty(m, 3), "quats": torch.empty(m, 4), "log_scales": torch.empty(m, 3),
-                       "opacity_logits": torch.empty(m), "sh": torch.empty(m, k, 3)}
-            outputs = [t.numpy() for t in tensors.values()]
-            outputs[-1] = outputs[-1].reshape(m, 3 * k)
+            tensors, outputs = _empty_fields(m, k)
             invalid = _scatter(table, 0, columns[0], columns[1], columns[2], int(columns[3][0]), columns[4], *outputs)
-            chunk = Splats(**tensors, extras={name: torch.from_numpy(v) for name, v in extras.items()})
-            if invalid:
-                try:
-                    chunk.validate()
-                except SplatValidationError as e:
-                    raise SplatFormatError(f"{path}: splats {start}..{start + m - 1}: {e}") from None
-            yield chunk if (torch.device(device), dtype) == (torch.device("cpu"), torch.float32) \
-                else chunk.to(device, dtype)
+            yield _finished(tensors, extras, invalid, f"{path}: splats {start}..{start + m - 1}", device, dtype)
 
 
 def read_extra(path: str | os.PathLike, names: Sequence[str] | None = None) -> dict[str, np.ndarray]:

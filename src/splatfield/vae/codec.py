@@ -22,9 +22,9 @@ from .models import SFVAE, ParamVAE, count_parameters
 from .train import load_model
 
 # Gaussians per chunk of sampling, network and inversion. The float64 fields and the SH-3 inversion hold
-# about 10 kB per Gaussian while a chunk is in flight: measured with benchmarks/bench_scale.py's generated
-# SH-3 scenes (`python benchmarks/bench_scale.py --codec-chunks`), 16384 peaked at 2.0-2.9 GB of memory in
-# `splatfield reconstruct` (varying run to run) and 4096 at about 1.1 GB, at the same speed.
+# tens of kB per Gaussian while a chunk is in flight: reconstructing a generated 100k-splat SH-3 scene
+# (`python benchmarks/bench_scale.py --codec-chunks`, docs/scale/codec_chunks.md) peaked at 1.9-2.9 GB with
+# 16384 and 1.0 GB with 4096, at the same speed (38-54 s either way).
 DEFAULT_CHUNK = 4096
 # Gaussians per network call inside a chunk: the SF-VAE's hidden activations are P * width floats per
 # Gaussian (147 kB at P = 144, width 256), so 64 keep them at ~9 MB, near the caches. Measured on this CPU
