@@ -3,6 +3,15 @@
 from __future__ import annotations
 
 
+def one_line(e: BaseException | str) -> str:
+    """An error's message on one line (an OS error as ``FILE: reason``, not ``[Errno 2] ...: 'FILE'``), or
+    its type's name when it has no message."""
+    if isinstance(e, OSError) and e.strerror and e.filename is not None:
+        e = f"{e.filename}: {e.strerror}"
+    text = " ".join(str(e).split())
+    return text or type(e).__name__
+
+
 class SplatfieldError(Exception):
     """Base class of every error splatfield raises on purpose."""
 

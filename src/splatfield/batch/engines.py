@@ -33,14 +33,13 @@ Op = Callable[[str, str], object]
 
 def _describe(error: BaseException) -> str:
     """A failed task's one-line message (library errors as they are; anything else with its type)."""
-    from ..errors import SplatfieldError
+    from ..errors import SplatfieldError, one_line
 
-    if isinstance(error, OSError) and error.strerror and error.filename is not None:
-        return f"{error.filename}: {error.strerror}"
-    text = " ".join(str(error).split())
-    if isinstance(error, SplatfieldError | ValueError):
-        return text or type(error).__name__
-    return f"{type(error).__name__}: {text}" if text else type(error).__name__
+    text = one_line(error)
+    named_file = isinstance(error, OSError) and error.strerror and error.filename is not None
+    if named_file or isinstance(error, SplatfieldError | ValueError) or text == type(error).__name__:
+        return text
+    return f"{type(error).__name__}: {text}"
 
 
 def _output_bytes(path: Path) -> int:

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ..io import detect_format, file_info
-from ..io.streaming import STREAMING_FORMATS, iter_chunks, open_writer
+from ..io.streaming import STREAMING_FORMATS, iter_chunks, largest_coordinate, open_writer
 from .plan import Task, stem_of
 
 PART_MULTIPLE = 1 << 16
@@ -65,8 +65,7 @@ def assemble(parts: Sequence[str], output: str, write_options: dict | None = Non
         infos = [file_info(p, "ply") for p in parts]
         options = dict(write_options or {})
         if output.lower().endswith(".spz") and options.get("fractional_bits") is None:
-            options["largest_coordinate"] = max(float(c.means.abs().max()) for p in parts
-                                                for c in iter_chunks(p, format="ply") if len(c))
+            options["largest_coordinate"] = largest_coordinate(c for p in parts for c in iter_chunks(p, format="ply"))
         with open_writer(output, sum(i.count for i in infos), infos[0].sh_degree, **options) as out:
             for p in parts:
                 for chunk in iter_chunks(p, format="ply"):

@@ -20,7 +20,7 @@ import warnings
 import typer
 from rich.markup import escape
 
-from ..errors import SplatfieldError
+from ..errors import SplatfieldError, one_line
 from ._app import app, console
 
 EXIT_ERROR = 1
@@ -30,13 +30,6 @@ _FILE_ERRORS = (FileNotFoundError, IsADirectoryError, NotADirectoryError, Permis
 # depends on it in older ones, so neither import path works for every version).
 _CLICK_EXCEPTION = next(c for c in typer.BadParameter.__mro__ if c.__name__ == "ClickException")
 _USAGE_ERROR = next(c for c in typer.BadParameter.__mro__ if c.__name__ == "UsageError")
-
-
-def _one_line(e: BaseException | str) -> str:
-    if isinstance(e, OSError) and e.strerror and e.filename is not None:
-        e = f"{e.filename}: {e.strerror}"  # not "[Errno 2] No such file or directory: 'x.ply'"
-    text = " ".join(str(e).split())
-    return text or type(e).__name__
 
 
 def _write_traceback(e: BaseException) -> str:
@@ -52,7 +45,7 @@ def _say(label: str, style: str, text: str) -> None:
 
 def _show_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
                   file: object = None, line: str | None = None) -> None:
-    _say("warning", "yellow", _one_line(message))
+    _say("warning", "yellow", one_line(message))
 
 
 def _click_error(e: Exception) -> int:
@@ -88,15 +81,15 @@ def _run(args: list[str], debug: bool) -> int:
         _say("error", "red", "aborted")
         return EXIT_ERROR
     except (SplatfieldError, *_FILE_ERRORS) as e:
-        _say("error", "red", _one_line(e))
+        _say("error", "red", one_line(e))
         return EXIT_ERROR
     except (ValueError, TypeError) as e:
-        _say("usage error", "red", _one_line(e))
+        _say("usage error", "red", one_line(e))
         return EXIT_USAGE
     except Exception as e:  # noqa: BLE001  (the last-resort handler: every other exception is a bug)
         if debug:
             traceback.print_exception(type(e), e, e.__traceback__, file=sys.stderr)
         where = "printed above" if debug else f"written to {_write_traceback(e)}; rerun with --debug to print it"
-        _say("internal error", "red", f"{type(e).__name__}: {_one_line(e)} (traceback {where})")
+        _say("internal error", "red", f"{type(e).__name__}: {one_line(e)} (traceback {where})")
         return EXIT_ERROR
     return status if isinstance(status, int) else 0

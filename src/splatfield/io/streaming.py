@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import importlib
 import os
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 import torch
@@ -56,11 +56,10 @@ def open_writer(path: str | os.PathLike, count: int, sh_degree: int, format: str
     return _streaming_module(format or output_format(path)).ChunkWriter(path, count, sh_degree, **options)
 
 
-def _largest_coordinate(path: str | os.PathLike, chunk_size: int, read_options: dict[str, Any]) -> float:
-    largest = 0.0
-    for chunk in iter_chunks(path, chunk_size, **read_options):
-        largest = max(largest, float(chunk.means.abs().max()) if len(chunk) else 0.0)
-    return largest
+def largest_coordinate(chunks: Iterable[Splats]) -> float:
+    """The largest |coordinate| of the splats of ``chunks`` (0 for none): what fixes an SPZ writer's position
+    precision before its first chunk."""
+    return max((float(c.means.abs().max()) for c in chunks if len(c)), default=0.0)
 
 
 def convert(src: str | os.PathLike, dst: str | os.PathLike, sh_degree: int | None = None,
@@ -102,7 +101,7 @@ def convert(src: str | os.PathLike, dst: str | os.PathLike, sh_degree: int | Non
         return file_info(dst, dst_format)
     degree = file_info(src, src_format).sh_degree if sh_degree is None else sh_degree
     if dst_format == "spz" and write_options.get("fractional_bits") is None:
-        write_options["largest_coordinate"] = _largest_coordinate(src, chunk_size, read_options)
+        write_options["largest_coordinate"] = largest_coordinate(iter_chunks(src, chunk_size, **read_options))
     done = 0
     with open_writer(dst, total, degree, dst_format, **write_options) as out, torch.inference_mode():
         for chunk in iter_chunks(src, chunk_size, src_format, **read_options):
@@ -113,4 +112,4 @@ def convert(src: str | os.PathLike, dst: str | os.PathLike, sh_degree: int | Non
     return file_info(dst, dst_format)
 
 
-__all__ = ["DEFAULT_CHUNK", "STREAMING_FORMATS", "convert", "iter_chunks", "open_writer"]
+__all__ = ["DEFAULT_CHUNK", "STREAMING_FORMATS", "convert", "iter_chunks", "largest_coordinate", "open_writer"]

@@ -20,7 +20,7 @@ import torch
 from ..io import detect_format, file_info, load, output_format, save
 from ..io._writing import check_range
 from ..io.dispatch import FileInfo
-from ..io.streaming import STREAMING_FORMATS, iter_chunks, open_writer
+from ..io.streaming import STREAMING_FORMATS, iter_chunks, largest_coordinate, open_writer
 from .codec import Latents, VAECodec
 
 FILE_CHUNK = 1 << 18
@@ -115,8 +115,7 @@ def reconstruct_file(codec: VAECodec, src: str | os.PathLike, dst: str | os.Path
     count, chunks = _source_chunks(src, chunk_size, read_options, splat_range)
 
     def largest() -> float:
-        _, again = _source_chunks(src, chunk_size, read_options, splat_range)
-        return max((float(c.means.abs().max()) for c in again if len(c)), default=0.0)
+        return largest_coordinate(_source_chunks(src, chunk_size, read_options, splat_range)[1])
 
     return _write_chunks(codec.reconstruct, count, chunks, dst, codec.sh_degree, dict(write_options or {}),
                          largest, progress)
