@@ -66,10 +66,11 @@ SIGMAS = (0.1, 0.3)
 EVAL_FILE = "v_eval.json"
 # PROTOCOL.md section 1: the second random set of V, from the realistic band spread
 REALISTIC_SEED, REALISTIC_SIZE = 4321, 2000
-# The band spread `benchmarks/sh_spread.py` measured on tiny_sh3 (the one real non-evaluation SH-3 scene
-# so far); PROTOCOL.md section 2 re-derives it once the fitted scenes exist (`sh_spread.py --val-dir runs/val`).
-BAND_SH_STD = (0.13, 0.13, 0.16)
-SH_CHANNEL_CORR = 0.8
+# The band spread `benchmarks/sh_spread.py --val-dir runs/val` measured on V's real scenes (tiny_sh3 and the
+# fitted ones), with the lower end of the spread range chosen on V by `view_colour_probe.py`: docs/VIEW_COLOUR.md.
+BAND_SH_STD = (0.134, 0.130, 0.163)
+SH_CHANNEL_CORR = 0.68
+SH_SPREAD_RANGE = (0.1, 1.0)
 
 # The recipe of docs/TRAINING.md (session 3), with the view-dependent colour path of the SF-VAE.
 COMMON = dict(batch_size=256, lr=1e-3, seed=0, warmup_steps=60, val_size=500)
@@ -120,7 +121,8 @@ def build_runs(a: argparse.Namespace, pool: list[Path]) -> list[Run]:
     if a.batch_size is not None:
         base["batch_size"] = a.batch_size
     if a.sh_degree > 0:
-        base.update(band_sh_std=list(a.band_sh_std), sh_channel_corr=a.sh_channel_corr)
+        base.update(band_sh_std=list(a.band_sh_std), sh_channel_corr=a.sh_channel_corr,
+                    sh_spread_range=list(a.sh_spread_range))
     if pool and a.pool_fraction > 0:
         base.update(pool_paths=[str(p) for p in pool], pool_fraction=a.pool_fraction)
     sf_fields = {**base, **SFVAE}
@@ -197,7 +199,7 @@ def v_key(vset: ValidationSet, a: argparse.Namespace) -> str:
         h.update(f"{name}|{len(s)}|{s.sh_degree}|".encode())
         h.update(s.means.double().sum().numpy().tobytes() + s.sh.double().abs().sum().numpy().tobytes())
     h.update(f"{a.views}|{a.robust_views}|{a.width}|{a.height}|{SIGMAS}|{a.quick}|{list(a.band_sh_std)}|"
-             f"{a.sh_channel_corr}".encode())
+             f"{a.sh_channel_corr}|{list(a.sh_spread_range)}".encode())
     return h.hexdigest()[:16]
 
 
@@ -205,7 +207,8 @@ def realistic_gaussians(sh_degree: int, a: argparse.Namespace):
     """V's second random set: the authors' distribution with the measured band spread (--band-sh-std)."""
     from splatfield.vae.data import GaussianDistribution, validation_splats
 
-    dist = GaussianDistribution(band_sh_std=tuple(a.band_sh_std), sh_channel_corr=a.sh_channel_corr)
+    dist = GaussianDistribution(band_sh_std=tuple(a.band_sh_std), sh_channel_corr=a.sh_channel_corr,
+                                sh_spread_range=tuple(a.sh_spread_range))
     return validation_splats(64 if a.quick else REALISTIC_SIZE, sh_degree, REALISTIC_SEED, dist)
 
 
@@ -447,6 +450,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--batch-size", type=int, default=None, help="default 256 (16 with --quick)")
     p.add_argument("--band-sh-std", type=float, nargs=3, default=list(BAND_SH_STD))
     p.add_argument("--sh-channel-corr", type=float, default=SH_CHANNEL_CORR)
+    p.add_argument("--sh-spread-range", type=float, nargs=2, default=list(SH_SPREAD_RANGE), metavar=("LO", "HI"),
+                   help="each training Gaussian's bands 1-3 scaled by a log-uniform factor in [LO, HI]")
     p.add_argument("--pool-fraction", type=float, default=0.0,
                    help="share of each batch from the training halves of the fitted scenes in --val-dir")
     p.add_argument("--val-dir", type=Path, default=Path("runs/val"), help="fitted scenes temple.ply, figurine.ply")

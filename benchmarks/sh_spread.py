@@ -11,9 +11,10 @@ procedural example scene. The evaluation scenes (biker, tile_lod1, tile_lod2, fr
     .venv/bin/python benchmarks/sh_spread.py --val-dir runs/val    # with the fitted scenes of PROTOCOL.md
 
 With ``--val-dir``, the fitted validation scenes there (``temple.ply``, ``figurine.ply``: PROTOCOL.md section 1)
-are measured too, and the spread pooled over the real scenes (tiny_sh3 and the fitted ones; the generated scenes'
-spread was set by hand, so it is left out) is printed as the ``--band-sh-std`` / ``--sh-channel-corr`` values of
-``benchmarks/beta_sweep.py`` (PROTOCOL.md section 2).
+are measured too, and the spread over the real scenes (tiny_sh3 and the fitted ones; the generated scenes'
+spread was set by hand, so it is left out) is printed as the ``--band-sh-std`` / ``--sh-channel-corr`` /
+``--sh-spread-range`` values of ``benchmarks/beta_sweep.py`` (PROTOCOL.md section 2; the rule is
+:func:`training_spread`).
 """
 
 from __future__ import annotations
@@ -73,6 +74,27 @@ def scenes(val_dir: Path | None = None) -> dict[str, sf.Splats]:
     return out
 
 
+def training_spread(stats: dict[str, list[dict]]) -> str:
+    """The generator's band spread from per-scene band statistics (docs/VIEW_COLOUR.md, "Measured spread").
+
+    Scenes count one each, not by splat count: the fitted scenes hold a thousand times tiny_sh3's splats, and
+    their band 3 is zero because `splatfield fit` unlocks it only at its last step (``sh_interval`` 1000 of
+    3000 steps), so pooled values would describe our short fits rather than finished captures. The stds are
+    those of the scene with the most view-dependent colour; ``--sh-spread-range`` reaches down to the ratio of
+    the least one's (mean std of the bands it uses) to that, so both ends are inside the training distribution;
+    the channel correlation is the mean over scenes and used bands."""
+    used = {name: [r for r in rows if r["zero_share"] < 1.0] for name, rows in stats.items()}
+    level = {name: sum(r["std"] for r in rows) / len(rows) for name, rows in used.items() if rows}
+    if not level:
+        raise ValueError("no real scene with view-dependent colour to measure")
+    top = max(level, key=level.get)
+    corr = [r["channel_corr"] for rows in used.values() for r in rows]
+    std = " ".join(f"{r['std']:.3f}" for r in stats[top])
+    low = min(level.values()) / level[top]
+    return (f"per scene over the {len(stats)} real scene(s) (stds of {top}): --band-sh-std {std} "
+            f"--sh-channel-corr {sum(corr) / len(corr):.2f} --sh-spread-range {low:.2f} 1")
+
+
 def main() -> None:
     import argparse
 
@@ -86,13 +108,9 @@ def main() -> None:
             print(f"| {name} | {r['band']} | {r['std']:.4f} | {r['channel_corr']:.3f} | {r['median_norm']:.4f} | "
                   f"{r['zero_share']:.3f} |")
     if a.val_dir is not None:
-        real = [s.sh for s in real_scenes(a.val_dir).values() if s.sh_degree == 3]
+        real = {name: band_stats(s.sh) for name, s in real_scenes(a.val_dir).items() if s.sh_degree == 3}
         if real:
-            pooled = band_stats(torch.cat(real))
-            std = " ".join(f"{r['std']:.3f}" for r in pooled)
-            corr = sum(r["channel_corr"] for r in pooled) / len(pooled)
-            print(f"\npooled over the {len(real)} real scene(s): --band-sh-std {std} --sh-channel-corr {corr:.2f}")
-
+            print("\n" + training_spread(real))
 
 if __name__ == "__main__":
     main()

@@ -104,6 +104,24 @@ def test_band_spread_and_channel_correlation():
         GaussianDistribution(band_sh_std=(0.1, 0.2))
 
 
+def test_spread_range_scales_each_gaussians_bands_log_uniformly():
+    lo, hi = 0.1, 1.0
+    dist = GaussianDistribution(band_sh_std=(0.2, 0.2, 0.2), sh_spread_range=(lo, hi))
+    s = random_training_splats(20000, 3, torch.Generator().manual_seed(0), dist)
+    # E[f^2] for f log-uniform on [lo, hi] is (hi^2 - lo^2) / (2 ln(hi / lo))
+    mean_square = (hi ** 2 - lo ** 2) / (2 * math.log(hi / lo))
+    assert float(s.sh[:, 1:].std()) == pytest.approx(0.2 * mean_square ** 0.5, rel=0.03)
+    assert float(s.sh[:, 0].std()) == pytest.approx(1.0, rel=0.03)  # the DC is not scaled
+    # One factor per Gaussian: its bands share it, so their norms are correlated across Gaussians.
+    norms = s.sh[:, 1:4].norm(dim=(1, 2)).log(), s.sh[:, 9:16].norm(dim=(1, 2)).log()
+    assert float(torch.corrcoef(torch.stack(norms))[0, 1]) > 0.6
+    with pytest.raises(ValueError, match="sh_spread_range"):
+        GaussianDistribution(sh_spread_range=(1.0, 0.5))
+    cfg = TrainConfig(sh_degree=3, sh_spread_range=[lo, hi])
+    assert cfg.distribution().sh_spread_range == (lo, hi)
+    assert TrainConfig.from_dict(cfg.to_dict()) == cfg
+
+
 @pytest.mark.parametrize("model", ["sfvae", "param"])
 def test_view_weight_adds_the_view_term(model):
     cfg = TrainConfig(model=model, loss="chamfer", matching="direction", lam=2.0, view_weight=10.0, beta=1e-4,

@@ -9,6 +9,7 @@ that pool is the caller's choice and must never include the scenes the model is 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 
@@ -34,6 +35,10 @@ class GaussianDistribution:
             1..3 (each is std (sqrt(rho) common + sqrt(1 - rho) own), common and own N(0, 1)); real
             view-dependent colour is mostly the same in every channel (specular highlights), which makes
             it cheaper to encode than three independent channels.
+        sh_spread_range: each Gaussian's bands 1..3 are scaled by one factor drawn log-uniformly from
+            [lo, hi] (default (1, 1): no scaling). Real scenes differ by an order of magnitude in how much
+            view-dependent colour they carry (a short fit against a finished capture), and a model trained
+            on one spread sees the others as out of distribution.
     """
 
     log_scale_range: tuple[float, float] = (-8.0, 0.0)
@@ -42,12 +47,16 @@ class GaussianDistribution:
     higher_sh_std: float = 0.05
     band_sh_std: tuple[float, float, float] | None = None
     sh_channel_corr: float = 0.0
+    sh_spread_range: tuple[float, float] = (1.0, 1.0)
 
     def __post_init__(self) -> None:
         if self.band_sh_std is not None and (len(self.band_sh_std) != 3 or min(self.band_sh_std) < 0):
             raise ValueError(f"band_sh_std needs 3 non-negative stds (bands 1, 2, 3), got {self.band_sh_std!r}")
         if not 0.0 <= self.sh_channel_corr <= 1.0:
             raise ValueError(f"sh_channel_corr must be in [0, 1], got {self.sh_channel_corr}")
+        lo, hi = self.sh_spread_range
+        if not 0.0 < lo <= hi:
+            raise ValueError(f"sh_spread_range needs 0 < lo <= hi, got {self.sh_spread_range!r}")
 
     def coefficient_std(self, sh_degree: int) -> torch.Tensor:
         """((sh_degree + 1)^2,) std of each coefficient of bands >= 1 (entry 0, the DC, is ``higher_sh_std``
@@ -71,6 +80,7 @@ class GaussianDistribution:
             higher_sh_std=float(d.get("higher_sh_std", cls.higher_sh_std)),
             band_sh_std=None if d.get("band_sh_std") is None else tuple(float(x) for x in d["band_sh_std"]),
             sh_channel_corr=float(d.get("sh_channel_corr", cls.sh_channel_corr)),
+            sh_spread_range=tuple(float(x) for x in d.get("sh_spread_range", cls.sh_spread_range)),
         )
 
 
@@ -111,6 +121,10 @@ def random_training_splats(
         rho = dist.sh_channel_corr
         sh = sh * (1 - rho) ** 0.5 + torch.randn(n_syn, k, 1, generator=generator) * rho ** 0.5
     sh = sh * dist.coefficient_std(sh_degree)[:, None]
+    slo, shi = dist.sh_spread_range
+    if shi > slo:  # drawn only then: the stream of a distribution without a spread range is unchanged
+        log_factor = math.log(slo) + (math.log(shi) - math.log(slo)) * torch.rand(n_syn, 1, 1, generator=generator)
+        sh = sh * log_factor.exp()
     sh[:, 0] = torch.randn(n_syn, 3, generator=generator) * dist.dc_std
     synthetic = Splats(
         means=torch.zeros(n_syn, 3),

@@ -83,7 +83,7 @@ class TrainConfig:
     (a second stage; the optimiser and schedule start afresh).
 
     Data: synthetic Gaussians (``log_scale_min/max``, ``opacity_logit_min/max``, ``dc_std``,
-    ``higher_sh_std``, ``band_sh_std``, ``sh_channel_corr``: see
+    ``higher_sh_std``, ``band_sh_std``, ``sh_channel_corr``, ``sh_spread_range``: see
     :class:`~splatfield.vae.data.GaussianDistribution`), optionally mixed with ``pool_fraction`` of
     Gaussians drawn from the scenes in ``pool_paths`` (never the evaluation scenes). Validation:
     ``val_size`` Gaussians from ``val_seed``, every ``val_every`` steps, field W2 measured with ``val_blur`` /
@@ -137,6 +137,7 @@ class TrainConfig:
     higher_sh_std: float = 0.05
     band_sh_std: list[float] | None = None
     sh_channel_corr: float = 0.0
+    sh_spread_range: list[float] = field(default_factory=lambda: [1.0, 1.0])
     pool_paths: list[str] = field(default_factory=list)
     pool_fraction: float = 0.0
 
@@ -168,6 +169,7 @@ class TrainConfig:
         self.encoder_widths = [int(w) for w in self.encoder_widths]
         if self.band_sh_std is not None:
             self.band_sh_std = [float(x) for x in self.band_sh_std]
+        self.sh_spread_range = [float(x) for x in self.sh_spread_range]
         self.distribution()  # validates the data fields
         self.pool_paths = [str(p) for p in self.pool_paths]
 
@@ -180,7 +182,7 @@ class TrainConfig:
                                     (self.opacity_logit_min, self.opacity_logit_max),
                                     self.dc_std, self.higher_sh_std,
                                     None if self.band_sh_std is None else tuple(self.band_sh_std),  # type: ignore[arg-type]
-                                    self.sh_channel_corr)
+                                    self.sh_channel_corr, tuple(self.sh_spread_range))  # type: ignore[arg-type]
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
