@@ -112,5 +112,6 @@ def main() -> None:
         if real:
             print("\n" + training_spread(real))
 
+
 if __name__ == "__main__":
     main()
