@@ -305,6 +305,7 @@ def collect(out: Path, sh_degree: int, key: str) -> tuple[list[dict], list[str]]
                      "seed": config.seed,
                      "samples": config.total_steps * config.batch_size,
                      "train_minutes": float(log[-1]["elapsed_s"]) / 60 if log else float("nan"),
+                     "quiet_minutes": quiet_minutes(log, config.total_steps),
                      "fidelity_db": score["fidelity"], "loss_01_db": score["loss_01"], "loss_03_db": score["loss_03"],
                      "val_loss": last_val_loss(run_dir),
                      "realistic_w2": rv.get("w2", float("nan")),
@@ -312,6 +313,23 @@ def collect(out: Path, sh_degree: int, key: str) -> tuple[list[dict], list[str]]
                      "realistic_sh_r2_rest": rv.get("sh_r2_rest", float("nan")),
                      "scenes": score["scenes"], "dir": run_dir})
     return rows, stale
+
+
+QUIET_QUANTILE = 0.1
+
+
+def quiet_minutes(log: list[dict], steps: int) -> float:
+    """What the run's ``steps`` would take on a machine it had to itself: steps times the per-step time of its
+    quietest logging intervals (the QUIET_QUANTILE quantile of the intervals' seconds per step; the quantile
+    rather than the minimum, so that one short interval mis-timed does not set it). A run that shared the
+    machine with other work for part of the time has an elapsed time that says more about that work than about
+    the run; the wall-time comparison of PROTOCOL.md section 3 uses this instead."""
+    points = [(int(r["step"]), float(r["elapsed_s"])) for r in log]
+    rates = [(e1 - e0) / (s1 - s0) for (s0, e0), (s1, e1) in itertools.pairwise(points) if s1 > s0]
+    if not rates:
+        return float("nan")
+    rates.sort()
+    return rates[int(QUIET_QUANTILE * (len(rates) - 1))] * steps / 60
 
 
 def recipe(row: dict) -> str:
@@ -348,6 +366,7 @@ def noise_floor_lines(rows: list[dict]) -> list[str]:
 
 
 CSV_FIELDS = ("run", "model", "variant", "view_weight", "beta", "steps", "seed", "samples", "train_minutes",
+              "quiet_minutes",
               "fidelity_db", "loss_01_db", "loss_03_db", "val_loss", "realistic_w2", "realistic_sh_r2_dc",
               "realistic_sh_r2_rest", "shipped")
 
@@ -404,12 +423,12 @@ def write_report(rows: list[dict], stale: list[str], vset: ValidationSet, docs: 
                      "scenes (PROTOCOL.md section 1).\n")
     lines += [f"![curve]({stem}.png)\n",
               "| run | V fidelity (dB) | loss sigma 0.1 | loss sigma 0.3 | val. loss | realistic W2 | "
-              "realistic SH R^2 DC / 1-3 | train min | shipped |",
-              "|---|---:|---:|---:|---:|---:|---:|---:|---|"]
+              "realistic SH R^2 DC / 1-3 | train min | quiet min | shipped |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for r in rows:
         lines.append(f"| {r['run']} | {r['fidelity_db']:.2f} | {r['loss_01_db']:.2f} | {r['loss_03_db']:.2f} | "
                      f"{r['val_loss']:.4g} | {r['realistic_w2']:.4g} | {r['realistic_sh_r2_dc']:.3f} / "
-                     f"{r['realistic_sh_r2_rest']:.3f} | {r['train_minutes']:.1f} | "
+                     f"{r['realistic_sh_r2_rest']:.3f} | {r['train_minutes']:.1f} | {r['quiet_minutes']:.1f} | "
                      f"{'**yes**' if r['run'] in shipped else ''} |")
     lines += ["", f"Selection (section 5: highest V fidelity among runs losing < {MAX_LOSS_01_DB} dB at sigma 0.1 "
               f"and < {MAX_LOSS_03_DB} dB at 0.3):\n"]

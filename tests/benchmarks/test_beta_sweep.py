@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import math
 import sys
 from pathlib import Path
 
@@ -43,3 +44,14 @@ def test_quick_sweep_reports_every_run_and_redoes_nothing(tmp_path, capsys):
     again = capsys.readouterr().out
     assert again.count("finished, skipped") == 8 and again.count("already scored on this V") == 8
     assert "training from" not in again and "scoring on V" not in again
+
+
+def test_quiet_minutes_ignore_the_intervals_slowed_by_other_work():
+    # 1 s per step, except that steps 20-60 shared the machine and took 3 s each
+    log, elapsed = [], 0.0
+    for step in range(10, 101, 10):
+        elapsed += 10 * (3.0 if 20 < step <= 60 else 1.0)
+        log.append({"step": str(step), "elapsed_s": str(elapsed)})
+    assert float(log[-1]["elapsed_s"]) == 180.0  # the wall time counts the slow intervals
+    assert beta_sweep.quiet_minutes(log, 100) == pytest.approx(100 / 60)
+    assert math.isnan(beta_sweep.quiet_minutes(log[:1], 100))
