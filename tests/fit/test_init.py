@@ -9,7 +9,14 @@ import torch
 from _fit_scenes import two_splats
 
 from splatfield.camera import Camera
-from splatfield.fit.init import WorldFrame, initial_splats, knn_log_scales, look_at_centre, visual_hull_points
+from splatfield.fit.init import (
+    WorldFrame,
+    initial_splats,
+    knn_log_scales,
+    look_at_centre,
+    shell_points,
+    visual_hull_points,
+)
 from splatfield.render import render
 
 
@@ -80,3 +87,21 @@ def test_initial_sizes_are_the_neighbour_spacing():
     torch.testing.assert_close(t["log_scales"][interior][:, 0], torch.full((int(interior.sum()),),
                                                                            math.log(0.05)), rtol=0, atol=1e-6)
     torch.testing.assert_close(t["sh_dc"], torch.zeros(216, 1, 3))  # grey is SH DC 0
+
+
+def test_shell_points_lie_on_the_sphere_where_a_camera_sees_them():
+    cams = _ring(4, 1.0, size=32)
+    pts = shell_points(cams, 500, 3.0, torch.Generator().manual_seed(0))
+    assert 0 < len(pts) <= 500
+    np.testing.assert_allclose(np.linalg.norm(pts, axis=1), 3.0, rtol=1e-12)
+    for p in pts[:50]:  # each in front of some camera and inside its image
+        seen = False
+        for cam in cams:
+            x = cam.rotation @ p + cam.translation
+            u, v = cam.fx * x[0] / x[2] + cam.cx, cam.fy * x[1] / x[2] + cam.cy
+            seen |= bool(x[2] > 0 and 0 <= u < cam.width and 0 <= v < cam.height)
+        assert seen
+    # a 40-degree view sees a small part of the sphere: most of the drawn directions were left out
+    assert float(np.abs(pts[:, 1]).max()) < 3.0 * 0.9
+    again = shell_points(cams, 500, 3.0, torch.Generator().manual_seed(0))
+    np.testing.assert_array_equal(pts, again)

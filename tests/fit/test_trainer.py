@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from _fit_scenes import small_dataset, two_splat_dataset
@@ -25,7 +26,7 @@ def test_two_splats_fit_to_their_own_renders_converge(tmp_path):
     ds = load_dataset(root)
     # no densification: the two sparse points must become the two Gaussians
     config = FitConfig(iterations=800, strategy="default", refine_start=10**6, sh_degree=0, coarse_levels=0,
-                       test_every=5, lr_means=1.6e-3)
+                       test_every=5, lr_means=1.6e-3, init_shell=0)
     losses = []
     fitted = fit(ds, config, progress=False, on_step=lambda s: losses.append(s.loss))
     assert len(fitted) == 2
@@ -35,6 +36,22 @@ def test_two_splats_fit_to_their_own_renders_converge(tmp_path):
     held_out = evaluate(fitted, ds, config)
     assert [v.name for v in held_out.views] == ["view_000.png", "view_005.png"]
     assert held_out.psnr > 40
+
+
+def test_sparse_points_start_with_a_far_shell_the_cameras_see(tmp_path):
+    _, root = two_splat_dataset(tmp_path / "data")
+    ds = load_dataset(root)
+    config = FitConfig(iterations=1, strategy="default", refine_start=10**6, sh_degree=0, coarse_levels=0,
+                       init_shell=50, shell_radius=3.0)
+    fitted = fit(ds, config, progress=False)
+    assert 2 < len(fitted) <= 2 + 50
+    centre = torch.as_tensor(np.stack([c.center for c in ds.cameras]).mean(0), dtype=fitted.means.dtype)
+    points = torch.as_tensor(ds.points, dtype=fitted.means.dtype)
+    # the shell lies beyond every sparse point and every camera, seen from the cameras' centre
+    assert float((fitted.means - centre).norm(dim=1).sort().values[2]) > 1.5 * float(
+        torch.cat([points - centre, torch.as_tensor(np.stack([c.center for c in ds.cameras]), dtype=points.dtype)
+                   - centre]).norm(dim=1).max())
+    assert len(fit(ds, FitConfig(**{**config.to_dict(), "init_shell": 0}), progress=False)) == 2
 
 
 CONFIG = dict(iterations=60, max_splats=400, init_splats=300, refine_start=10, refine_every=10, sh_interval=20,

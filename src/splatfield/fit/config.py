@@ -51,7 +51,10 @@ class FitConfig:
 
     Start: ``init`` "points" (the sparse points), "random" (``init_splats`` Gaussians sampled in the
     cameras' visual hull) or "auto" (points when the dataset has them); with MCMC and ``init_top_up``, fewer
-    sparse points than ``init_splats`` are topped up with random ones in the points' robust bounds.
+    sparse points than ``init_splats`` are topped up with random ones in the points' robust bounds. From sparse
+    points, ``init_shell`` more Gaussians start on a sphere of ``shell_radius`` x the points' reach (at least the
+    camera radius) where a training camera sees it: the far background (walls, sky) that SfM rarely
+    triangulates (0: none).
     ``background``: "black", "white", "random" (a new colour each step, for photos with alpha) or "r,g,b" in
     [0, 1].
 
@@ -96,6 +99,8 @@ class FitConfig:
     init: str = "auto"
     init_splats: int = 30_000
     init_top_up: bool = True
+    init_shell: int = 3000
+    shell_radius: float = 3.0
 
     seed: int = 0
     device: str = "auto"
@@ -119,6 +124,8 @@ class FitConfig:
         need(self.sh_interval >= 1, f"sh_interval must be >= 1, got {self.sh_interval}")
         need(self.max_splats >= 1, f"max_splats must be >= 1, got {self.max_splats}")
         need(self.init_splats >= 1, f"init_splats must be >= 1, got {self.init_splats}")
+        need(self.init_shell >= 0, f"init_shell must be >= 0, got {self.init_shell}")
+        need(self.shell_radius > 1, f"shell_radius must be > 1 (beyond the points), got {self.shell_radius}")
         need(self.mcmc_growth >= 1, f"mcmc_growth must be >= 1, got {self.mcmc_growth}")
         need(0 <= self.ssim_weight <= 1, f"ssim_weight must be in [0, 1], got {self.ssim_weight}")
         need(self.coarse_levels >= 0, f"coarse_levels must be >= 0, got {self.coarse_levels}")

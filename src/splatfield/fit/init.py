@@ -169,6 +169,18 @@ def points_box(xyz: np.ndarray, quantile: float = 0.02, pad: float = 0.1) -> tup
     return lo - grow, hi + grow
 
 
+def shell_points(cameras: Sequence[Camera], n: int, radius: float, generator: torch.Generator) -> np.ndarray:
+    """(<= n, 3) points on the sphere of ``radius`` about the origin that at least one camera sees: a start for
+    the far background (walls, sky) that sparse points rarely reach. Directions are uniform; up to 8 n are
+    drawn and the first n seen are kept."""
+    dirs = torch.randn(8 * n, 3, generator=generator, dtype=torch.float64).numpy()
+    pts = radius * dirs / np.maximum(np.linalg.norm(dirs, axis=1, keepdims=True), 1e-12)
+    seen = np.zeros(len(pts), dtype=bool)
+    for cam in cameras:
+        seen |= _project(cam, pts)[2]
+    return pts[seen][:n]
+
+
 def photo_colours(pts: np.ndarray, images: ViewImages, views: Sequence[int], cameras: Sequence[Camera],
                   background: Sequence[float]) -> np.ndarray:
     """(N, 3) mean colour of the photos where each point projects (no occlusion test): a start for the

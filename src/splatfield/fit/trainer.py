@@ -43,7 +43,15 @@ from .config import RUNTIME_FIELDS, FitConfig
 from .dataset import Dataset, split_views
 from .exposure import ExposureCompensation
 from .images import ViewImages, uniform_background
-from .init import WorldFrame, initial_splats, photo_colours, points_box, silhouette_masks, visual_hull_points
+from .init import (
+    WorldFrame,
+    initial_splats,
+    photo_colours,
+    points_box,
+    shell_points,
+    silhouette_masks,
+    visual_hull_points,
+)
 from .params import GaussianParameters
 from .strategy import StepInfo, Strategy
 
@@ -123,6 +131,12 @@ def _initial_tensors(dataset: Dataset, s: _Setup, strategy: Strategy, generator:
         masks = silhouette_masks(s.images, s.train, ref) if uniform_background(s.images, s.train, ref) else None
         means = visual_hull_points(cams, n, generator, masks)
         colours = photo_colours(means, s.images, s.train, cams, ref)
+    if use_points and config.init_shell > 0:  # the far background the sparse points miss
+        cams = [s.frame.camera(s.images.camera(i)) for i in s.train]
+        reach = float(np.abs(np.concatenate(points_box(means))).max())
+        shell = shell_points(cams, config.init_shell, config.shell_radius * max(1.0, reach), generator)
+        means = np.concatenate([means, shell])
+        colours = np.concatenate([colours, photo_colours(shell, s.images, s.train, cams, s.background or (0.0,) * 3)])
     return initial_splats(means, colours, config.sh_degree, strategy.initial_opacity(),
                           strategy.initial_scale_factor())
 
