@@ -128,3 +128,8 @@ def test_mcmc_fit_keeps_the_budget_and_logs_it(tmp_path, dataset_root):
     assert counts[0] == 200 and max(counts) == 230 == len(fitted)
     rows = _rows(tmp_path / "log.csv")
     assert int(rows[-1]["n_splats"]) == 230 and sum(int(r["added"]) for r in rows) > 0
+    # from sparse points, the far shell stays inside the budget too
+    counts.clear()
+    fit(ds, FitConfig(**{**config.to_dict(), "init": "points", "iterations": 2}), progress=False,
+        on_step=lambda s: counts.append(s.n_splats))
+    assert max(counts) <= 230

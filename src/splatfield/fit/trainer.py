@@ -131,10 +131,11 @@ def _initial_tensors(dataset: Dataset, s: _Setup, strategy: Strategy, generator:
         masks = silhouette_masks(s.images, s.train, ref) if uniform_background(s.images, s.train, ref) else None
         means = visual_hull_points(cams, n, generator, masks)
         colours = photo_colours(means, s.images, s.train, cams, ref)
-    if use_points and config.init_shell > 0:  # the far background the sparse points miss
+    n_shell = config.init_shell if budget is None else min(config.init_shell, budget - len(means))
+    if use_points and n_shell > 0:  # the far background the sparse points miss
         cams = [s.frame.camera(s.images.camera(i)) for i in s.train]
         reach = float(np.abs(np.concatenate(points_box(means))).max())
-        shell = shell_points(cams, config.init_shell, config.shell_radius * max(1.0, reach), generator)
+        shell = shell_points(cams, n_shell, config.shell_radius * max(1.0, reach), generator)
         means = np.concatenate([means, shell])
         colours = np.concatenate([colours, photo_colours(shell, s.images, s.train, cams, s.background or (0.0,) * 3)])
     return initial_splats(means, colours, config.sh_degree, strategy.initial_opacity(),
